@@ -31,3 +31,16 @@ def beat2_npz() -> Path:
 @pytest.fixture(scope="session")
 def rest_joints_mat() -> Path:
     return _require(REST_JOINTS_MAT)
+
+
+@pytest.fixture(scope="session")
+def generator_ckpt(tmp_path_factory) -> Path:
+    """A generator trained for a few steps on the synthetic corpus (speakers 1-4), through
+    ``train(cfg)`` as ``globaldiff-train`` runs it: it records its audio encoder and speakers."""
+    from globaldiff.cli.train import train
+
+    from .configs import FAST, compose_config
+
+    folder = tmp_path_factory.mktemp("generator")
+    result = train(compose_config(folder, ["task=generator", "loss.latent=0", *FAST]))
+    return Path(result["last_ckpt"])

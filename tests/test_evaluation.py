@@ -13,7 +13,7 @@ import pytest
 
 from globaldiff.cli.train import train
 
-from .cli.test_train import FAST, compose_config
+from .configs import FAST, compose_config
 
 EVAL_KEYS = {
     "fgd",

@@ -14,6 +14,12 @@ last:  # last.ckpt after every validation, whatever the evaluation period
   dirpath: ${run_dir}/checkpoints
   save_top_k: 0
   save_last: true
+media:  # a rendered clip on the same epochs (see callbacks/media.yaml)
+  _target_: globaldiff.lightning.media.MediaCallback
+  every_n_epochs: ${callbacks.evaluation.every_n_epochs}
+  seconds: 10.0
+  recording: 0
+  on_train_end: true
 evaluation:
   _target_: globaldiff.lightning.evaluation.EvaluationCallback
   evaluator_ckpt_path: ${evaluator_ckpt_path}

@@ -5,12 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
-from hydra.core.hydra_config import HydraConfig
-from omegaconf import open_dict
 
 from globaldiff.cli.train import CONFIG_DIR, train
+
+from ..configs import FAST, compose_config
 
 GROUPS = {
     "data": ["synthetic", "beat2_all", "beat2_speaker2"],
@@ -20,25 +18,8 @@ GROUPS = {
     "task": ["generator", "vae", "evaluator"],
     "trainer": ["cpu", "gpu", "ddp", "ddp_sim"],
     "logger": ["csv", "none"],
-    "callbacks": ["default", "evaluation"],
+    "callbacks": ["default", "evaluation", "media"],
 }
-
-
-def compose_config(tmp_path: Path, overrides: list[str]):
-    """The config ``globaldiff-train`` would run, with its run directory under ``tmp_path``."""
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose("train", overrides=overrides, return_hydra_config=True)
-        HydraConfig.instance().set_config(cfg)
-    with open_dict(cfg):
-        cfg.run_dir = str(tmp_path / "run")
-        cfg.paths.root_dir = str(tmp_path)
-        cfg.paths.cache_dir = str(
-            tmp_path.parent / "shared-cache"
-        )  # one synthetic corpus for all tests
-        cfg.print_config = False
-        del cfg.hydra
-    return cfg
 
 
 @pytest.mark.parametrize(
@@ -54,17 +35,6 @@ def test_every_option_composes(tmp_path, group, option):
 def test_configs_on_disk_are_the_ones_listed():
     on_disk = {p.parent.name for p in CONFIG_DIR.glob("*/*.yaml")}
     assert set(GROUPS) <= on_disk
-
-
-FAST = [
-    "trainer.max_steps=4",
-    "trainer.max_epochs=1",
-    "trainer.val_check_interval=4",
-    "+trainer.limit_val_batches=1",
-    "trainer.log_every_n_steps=1",
-    "data.batch_size=8",
-    "trainer.enable_progress_bar=false",
-]
 
 
 @pytest.mark.parametrize("representation", ["global", "local"])

@@ -1,6 +1,7 @@
 """``globaldiff-analyze``: analyses that need no trained model.
 
 globaldiff-analyze error-accumulation [--npz F] [--rest-joints F --speaker N] --out DIR
+globaldiff-analyze fingertip-trajectory --motion local=L.npz --motion global=G.npz --out fig.png
 """
 
 from __future__ import annotations
@@ -37,7 +38,53 @@ def _parser() -> argparse.ArgumentParser:
     err.add_argument("--trials", type=int, default=4, help="noise draws per frame (default 4)")
     err.add_argument("--max-frames", type=int, help="analyse only the first N frames")
     err.add_argument("--seed", type=int, default=0)
+    tip = commands.add_parser(
+        "fingertip-trajectory",
+        help="the paper's Figure 6: a fingertip's path over 300 frames, local vs global model",
+        description="Plot the right middle fingertip (or --joint) of each BEAT2 npz over --frames "
+        "frames, relative to the pelvis, with each trajectory's mean acceleration.",
+    )
+    tip.add_argument(
+        "--motion", action="append", required=True, metavar="LABEL=NPZ",
+        help="a labelled motion file, e.g. local=gen_local.npz (repeat for each curve)",
+    )  # fmt: skip
+    tip.add_argument("--out", type=Path, required=True, help="the figure (.png, .pdf, .svg)")
+    tip.add_argument("--joint", default="right_middle3", help="SMPL-X joint name")
+    tip.add_argument("--start", type=int, default=0)
+    tip.add_argument("--frames", type=int, default=300)
+    tip.add_argument("--rest-joints", type=Path, help="per-speaker rest joints (.mat/.npz)")
+    tip.add_argument("--speaker", type=int, help="speaker id in --rest-joints")
     return parser
+
+
+def _fingertip_trajectory(args: argparse.Namespace, console) -> int:
+    from ..kinematics import SMPLX_JOINT_NAMES
+    from ..visualization import mean_acceleration, plot_fingertip_trajectories
+    from .render import load_labelled_motions
+
+    try:
+        pairs = [m.split("=", 1) for m in args.motion]
+        if any(len(p) != 2 for p in pairs):
+            raise ValueError("each --motion is LABEL=NPZ, e.g. --motion global=generated.npz")
+        if args.joint not in SMPLX_JOINT_NAMES:
+            raise ValueError(f"unknown joint {args.joint!r}; SMPL-X joints: {SMPLX_JOINT_NAMES}")
+        joint = SMPLX_JOINT_NAMES.index(args.joint)
+        motions = load_labelled_motions(
+            [Path(p) for _, p in pairs], [label for label, _ in pairs], args.rest_joints,
+            args.speaker,
+        )  # fmt: skip
+        plot_fingertip_trajectories(motions, args.out, joint, args.start, args.frames)
+    except (FileNotFoundError, KeyError, ValueError) as error:
+        console.print(f"[red]error:[/red] {error}", highlight=False)
+        return 2
+    for label, positions in motions.items():
+        tip = (
+            positions[args.start : args.start + args.frames, joint]
+            - positions[args.start : args.start + args.frames, 0]
+        )
+        console.print(f"{label}: mean acceleration {mean_acceleration(tip):.2f} m/s²")
+    console.print(f"wrote {args.out}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     from ..analysis import run_error_accumulation
 
     console = Console()
+    if args.command == "fingertip-trajectory":
+        return _fingertip_trajectory(args, console)
     try:
         result, csv_path, png_path = run_error_accumulation(
             out_dir=args.out,

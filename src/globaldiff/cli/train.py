@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CONFIG_DIR", "build_module", "main", "train"]
+__all__ = ["CONFIG_DIR", "build_module", "load_config", "main", "train"]
 
 
 def _config_dir() -> Path:
@@ -33,6 +33,32 @@ def _config_dir() -> Path:
 CONFIG_DIR = _config_dir()
 
 
+def load_config(
+    overrides: list[str] | tuple[str, ...] = (),
+    config_name: str = "train",
+    run_dir: str | Path | None = None,
+) -> DictConfig:
+    """The config ``globaldiff-<config_name>`` would run with ``overrides``, for notebooks and tests
+    that call :func:`train` (or ``evaluate``, ``generate``) directly.
+
+    ``run_dir`` stands in for Hydra's output directory (default: the ``hydra.run.dir`` a command
+    line run would use); the ``hydra`` node itself is dropped.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import open_dict
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(config_name, overrides=list(overrides), return_hydra_config=True)
+        HydraConfig.instance().set_config(cfg)
+    with open_dict(cfg):
+        cfg.run_dir = str(run_dir if run_dir is not None else cfg.hydra.run.dir)
+        del cfg.hydra
+    return cfg
+
+
 def build_module(cfg: DictConfig, audio_dim: int):
     """The LightningModule of ``cfg.task`` with its networks and losses instantiated from the config."""
     from hydra.utils import instantiate
@@ -44,10 +70,14 @@ def build_module(cfg: DictConfig, audio_dim: int):
         check_vae_given(cfg.loss.latent, cfg.vae_ckpt_path)
         network = instantiate(cfg.model.generator, audio_dim=audio_dim)
         face = instantiate(cfg.model.face, audio_dim=audio_dim) if cfg.model.get("face") else None
-        return instantiate(
+        module = instantiate(
             cfg.task.module, network=network, face=face, losses=instantiate(cfg.loss),
             representation=kind, vae_ckpt_path=cfg.vae_ckpt_path, seed_frames=cfg.data.seed_frames,
         )  # fmt: skip
+        # Set after instantiate, which would otherwise build the encoder from its _target_. Saved
+        # in the checkpoint, so generation from a speech file computes the training features.
+        module.hparams.audio_config = OmegaConf.to_container(cfg.audio, resolve=True)
+        return module
     if cfg.task.name == "vae":
         return instantiate(cfg.task.module, vae=instantiate(cfg.model.vae), representation=kind)
     if cfg.task.name == "evaluator":

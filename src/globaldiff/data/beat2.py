@@ -34,6 +34,7 @@ __all__ = [
     "load_recording",
     "read_split_file",
     "resample_motion",
+    "save_beat2_motion",
     "select_recordings",
     "speaker_from_id",
     "validate_recordings",
@@ -144,6 +145,59 @@ def load_beat2_motion(path: str | Path, expected_fps: float | None = 30.0) -> Be
         gender=str(fields.get("gender", "neutral")),
         model=str(fields.get("model", "smplx2020")),
     )
+
+
+def save_beat2_motion(
+    path: str | Path,
+    poses: np.ndarray,
+    trans: np.ndarray,
+    expressions: np.ndarray | None = None,
+    betas: np.ndarray | None = None,
+    fps: int = 30,
+    gender: str = "neutral",
+    model: str = "smplx2020",
+) -> Path:
+    """Write one motion as a BEAT2 ``smplxflame_30`` npz, atomically; returns ``path``.
+
+    ``poses`` ``(T, 165)`` or ``(T, 55, 3)`` local axis-angle, ``trans`` ``(T, 3)``, ``expressions``
+    ``(T, 100)`` (zeros when ``None``), ``betas`` (zeros, the neutral body, when ``None``; padded to
+    300). Keys and dtypes are BEAT2's own, so its loaders and the SMPL-X tools read the file, and so
+    does :func:`load_beat2_motion`.
+    """
+    from ..utils.io import atomic_output
+
+    poses = np.asarray(poses, dtype=np.float32)
+    num = poses.shape[0]
+    poses = poses.reshape(num, -1)
+    if poses.shape[1] != SMPLX_NUM_JOINTS * 3:
+        raise ValueError(f"poses must be (T, 165) or (T, 55, 3), got {poses.shape}")
+    trans = np.asarray(trans, dtype=np.float64)
+    if trans.shape != (num, 3):
+        raise ValueError(f"trans must be ({num}, 3) like poses, got {trans.shape}")
+    expressions = (
+        np.zeros((num, 100)) if expressions is None else np.asarray(expressions, dtype=np.float64)
+    )
+    if expressions.ndim != 2 or expressions.shape[0] != num:
+        raise ValueError(f"expressions must be ({num}, 100), got {expressions.shape}")
+    full_betas = np.zeros(300, dtype=np.float32)
+    if betas is not None:
+        betas = np.asarray(betas, dtype=np.float32).reshape(-1)[:300]
+        full_betas[: len(betas)] = betas
+    for key, value in (("poses", poses), ("trans", trans), ("expressions", expressions)):
+        if not np.isfinite(value).all():
+            raise ValueError(f"refusing to write {path}: '{key}' contains NaN or infinite values")
+    with atomic_output(path) as tmp:
+        np.savez(
+            tmp,
+            betas=full_betas,
+            poses=poses,
+            expressions=expressions,
+            trans=trans,
+            model=np.array(model),
+            gender=np.array(gender),
+            mocap_frame_rate=np.array(fps, dtype=np.int32),
+        )
+    return Path(path)
 
 
 def resample_motion(motion: Beat2Motion, fps: float) -> Beat2Motion:

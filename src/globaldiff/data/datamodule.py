@@ -201,6 +201,15 @@ class Beat2DataModule(L.LightningDataModule):
         arrays = self._dataset(split).arrays
         return [arrays.recording(i) for i in range(len(arrays.recordings))]
 
+    def speaker_rest_joints(self, split: str = "train") -> dict[int, np.ndarray]:
+        """Rest joints ``(55, 3)`` of every speaker in ``split``: which speakers a model trained on
+        this data knows, and the body each one is rendered with."""
+        arrays = self._dataset(split).arrays
+        return {
+            int(info.speaker): np.asarray(arrays.rest_joints[i], dtype=np.float32)
+            for i, info in enumerate(arrays.recordings)
+        }
+
     @property
     def stats(self) -> dict[str, torch.Tensor]:
         """Training-split mean/std per channel: ``motion_mean`` (333,), ``audio_std`` (F,), ..."""

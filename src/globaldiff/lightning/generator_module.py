@@ -8,11 +8,13 @@ branch (:mod:`globaldiff.models.face`), the path and samplers (:mod:`globaldiff.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 from pathlib import Path
 from typing import Any
 
 import lightning as L
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -60,6 +62,12 @@ class GlobalDiffModule(L.LightningModule):
         guidance_scale: classifier-free guidance at sampling, ``x1 = c + s (c - u)``; 0 = off.
         ema_decay: decay of the weight average used for sampling (0 = no EMA).
         face_weight: weight of the face MSE in the total loss.
+        audio_config: the instantiable config of the audio encoder the model was trained with
+            (``conf/audio``), saved so that generation from a speech file computes the same features.
+
+    After training on a :class:`~globaldiff.data.Beat2DataModule`, :attr:`speaker_rest_joints`
+    holds the rest joints of every training speaker (saved in the checkpoint): the speakers the
+    model can be asked for, and the body each is rendered with.
     """
 
     def __init__(
@@ -82,6 +90,7 @@ class GlobalDiffModule(L.LightningModule):
         face_config: dict[str, Any] | None = None,
         loss_weights: dict[str, Any] | None = None,
         flow_config: dict[str, Any] | None = None,
+        audio_config: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         # Rebuild from plain configs when loaded from a checkpoint (the modules are not pickled).
@@ -115,8 +124,10 @@ class GlobalDiffModule(L.LightningModule):
                 "ema_decay": ema_decay,
                 "face_weight": face_weight,
                 "seed_frames": seed_frames,
+                "audio_config": audio_config,
             }
         )
+        self.speaker_rest_joints: dict[int, np.ndarray] = {}
         self.network, self.face, self.losses, self.flow = network, face, losses, flow
         self.representation = MotionRepresentation(representation)
         self.motion_norm = Normalizer(MOTION_DIM)
@@ -161,11 +172,25 @@ class GlobalDiffModule(L.LightningModule):
         )
         if datamodule is not None and not bool(self.motion_norm.fitted):
             self.set_statistics(datamodule.stats)
+        if datamodule is not None and hasattr(datamodule, "speaker_rest_joints"):
+            with contextlib.suppress(RuntimeError):  # no train split in this stage
+                self.speaker_rest_joints = datamodule.speaker_rest_joints("train")
         # Attached on first use, not in __init__: a checkpoint reloaded for sampling needs no VAE.
         if self.losses.needs_vae and self.vae is None:
             self._attach_vae(self.hparams.vae_ckpt_path)
         if self.vae is not None:
             self.vae.to(self.device)
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint["speaker_rest_joints"] = {
+            int(k): np.asarray(v).tolist() for k, v in self.speaker_rest_joints.items()
+        }
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        self.speaker_rest_joints = {
+            int(k): np.asarray(v, dtype=np.float32)
+            for k, v in checkpoint.get("speaker_rest_joints", {}).items()
+        }
 
     def on_fit_start(self) -> None:
         if self.vae is not None:

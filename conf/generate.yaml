@@ -1,0 +1,39 @@
+# globaldiff-generate ckpt_path=<generator ckpt> audio=speech.wav speaker=2 out_dir=out
+#   audio=  a speech file (wav/flac/mp3/ogg, any rate, mono or stereo) or a folder of them;
+#           on this command line "audio=" always means the speech (the encoder comes from the
+#           checkpoint), and is stored as the key speech_path.
+# Writes out_dir/<name>.npz (BEAT2 format) and out_dir/<name>.mp4 (skeleton video with the speech).
+defaults:
+  - paths: default
+  - _self_
+
+ckpt_path: ???
+speech_path: ???
+speaker: ???
+out_dir: ${paths.output_dir}/generated
+# The skeleton video (MP4 with the speech muxed in); false writes only the npz.
+render: true
+# Also an animated GIF (15 fps, half size).
+gif: false
+seed: 0
+# Solver steps and guidance (null: the checkpoint's own) and sampling precision ("32" or "bf16").
+steps: null
+guidance_scale: null
+precision: "32"
+# A BEAT2 npz whose first 8 frames seed the first window (and whose betas go into the output);
+# null: the training mean pose and neutral betas.
+seed_npz: null
+# The audio encoder, for checkpoints that do not record theirs (a conf/audio config); null: saved.
+audio_encoder: null
+# In batch mode, skip unreadable, too-short or silent files (listed at the end) instead of stopping.
+skip_bad_files: false
+device: cpu
+progress: true
+print_config: false
+run_dir: ${hydra:runtime.output_dir}
+
+hydra:
+  run:
+    dir: ${paths.output_dir}/generate/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

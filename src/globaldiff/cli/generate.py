@@ -1,0 +1,76 @@
+"""``globaldiff-generate``: speech files -> BEAT2 motion npz + skeleton video.
+
+    globaldiff-generate ckpt_path=C audio=speech.wav speaker=2 out_dir=D   # D/speech.npz, D/speech.mp4
+    globaldiff-generate ckpt_path=C audio=folder/ speaker=2 out_dir=D render=false gif=true
+
+``audio=`` is the speech file or folder; it is stored as the config key ``speech_path``, because
+``audio`` is also the name of the encoder config group (whose choice, for generation, comes from
+the checkpoint). :func:`generate` is the plain function behind the command.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from .train import CONFIG_DIR
+
+log = logging.getLogger(__name__)
+
+__all__ = ["generate", "main"]
+
+
+def generate(cfg: DictConfig) -> dict[str, Any]:
+    """Generate for ``cfg.speech_path`` (a file or a folder); returns ``{"outputs", "skipped"}``."""
+    from hydra.utils import instantiate
+
+    from ..generation import SpeechToMotion, find_audio_files
+
+    if cfg.get("print_config"):
+        print(OmegaConf.to_yaml(cfg))
+    files = find_audio_files(cfg.speech_path)
+    encoder = instantiate(cfg.audio_encoder) if cfg.get("audio_encoder") else None
+    generator = SpeechToMotion.from_checkpoint(
+        cfg.ckpt_path, audio_encoder=encoder, steps=cfg.steps, guidance_scale=cfg.guidance_scale,
+        precision=str(cfg.precision), device=cfg.device,
+    )  # fmt: skip
+    outputs, skipped = generator.generate_files(
+        files, int(cfg.speaker), cfg.out_dir, skip_bad_files=bool(cfg.skip_bad_files),
+        seed=int(cfg.seed), seed_npz=cfg.seed_npz, render=bool(cfg.render), gif=bool(cfg.gif),
+        progress=bool(cfg.progress),
+    )  # fmt: skip
+    for paths in outputs:
+        log.info("wrote %s", ", ".join(str(p) for p in paths.values()))
+    for path, reason in skipped:
+        log.warning("skipped %s: %s", path, reason)
+    return {"outputs": outputs, "skipped": skipped}
+
+
+@hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="generate")
+def _hydra_main(cfg: DictConfig) -> None:
+    try:
+        generate(cfg)
+    except (FileNotFoundError, ValueError) as error:
+        log.error("%s", error)
+        raise SystemExit(2) from error
+
+
+def _speech_override(argument: str) -> str:
+    """``audio=X`` (and ``+audio=X``) on this command line names the speech: ``speech_path=X``."""
+    for prefix in ("audio=", "+audio="):
+        if argument.startswith(prefix):
+            return "speech_path=" + argument[len(prefix) :]
+    return argument
+
+
+def main() -> None:
+    sys.argv = [sys.argv[0], *(_speech_override(a) for a in sys.argv[1:])]
+    _hydra_main()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,100 @@
+"""``globaldiff-render``: skeleton video of BEAT2 npz files, side by side, with the speech.
+
+    globaldiff-render gt.npz generated.npz --labels "ground truth" generated --audio speech.wav \\
+        --out clip.mp4 [--gif clip.gif] [--rest-joints rest_joint_position_by_speaker.mat]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = ["load_labelled_motions", "main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="globaldiff-render", description=__doc__.split("\n\n")[0])
+    parser.add_argument("motions", type=Path, nargs="+", help="BEAT2 npz files, one panel each")
+    parser.add_argument("--labels", nargs="+", help="panel titles (default: the file names)")
+    parser.add_argument("--audio", type=Path, help="speech to mux into the video")
+    parser.add_argument("--out", type=Path, help="the MP4 to write")
+    parser.add_argument("--gif", type=Path, help="also (or only) an animated GIF")
+    parser.add_argument(
+        "--rest-joints",
+        type=Path,
+        help="per-speaker rest joints (.mat/.npz); default: neutral body",
+    )
+    parser.add_argument(
+        "--speaker",
+        type=int,
+        help="speaker id in --rest-joints (default: from each file's BEAT2 id)",
+    )
+    parser.add_argument("--start", type=int, default=0, help="first frame (default 0)")
+    parser.add_argument("--frames", type=int, help="number of frames (default: all)")
+    parser.add_argument(
+        "--panel-size", type=int, default=384, help="pixels per panel (default 384)"
+    )
+    return parser
+
+
+def load_labelled_motions(
+    paths: list[Path],
+    labels: list[str] | None,
+    rest_joints: Path | None,
+    speaker: int | None,
+):
+    """``{label: positions (T, 55, 3)}`` for the npz ``paths`` (labels default to the file stems)."""
+    from ..visualization import load_motion_positions
+
+    labels = labels or [p.stem for p in paths]
+    if len(labels) != len(paths):
+        raise ValueError(f"{len(labels)} labels for {len(paths)} motion files")
+    return {
+        label: load_motion_positions(path, rest_joints, speaker)
+        for label, path in zip(labels, paths, strict=True)
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from rich.console import Console
+
+    console = Console()
+    if args.out is None and args.gif is None:
+        console.print("[red]error:[/red] give --out clip.mp4, --gif clip.gif or both")
+        return 2
+    try:
+        import soundfile
+
+        from ..data.audio import SAMPLE_RATE, load_audio
+        from ..visualization import render_video
+
+        motions = load_labelled_motions(args.motions, args.labels, args.rest_joints, args.speaker)
+        stop = None if args.frames is None else args.start + args.frames
+        motions = {k: v[args.start : stop] for k, v in motions.items()}
+        if min(len(v) for v in motions.values()) == 0:
+            raise ValueError(f"no frames to render from frame {args.start}")
+        with tempfile.TemporaryDirectory() as scratch:
+            audio = args.audio
+            if audio is not None and (args.start or stop is not None):
+                # The speech of the rendered frames only, so sound and picture stay in sync.
+                wave = load_audio(audio)
+                first = args.start * SAMPLE_RATE // 30
+                last = None if stop is None else stop * SAMPLE_RATE // 30
+                audio = Path(scratch) / "speech.wav"
+                soundfile.write(audio, wave[first:last], SAMPLE_RATE)
+            written = render_video(
+                args.out, motions, audio_path=audio, gif_path=args.gif,
+                panel_size=args.panel_size, progress=True,
+            )  # fmt: skip
+    except (FileNotFoundError, KeyError, ValueError) as error:
+        console.print(f"[red]error:[/red] {error}", highlight=False)
+        return 2
+    console.print("wrote " + ", ".join(str(p) for p in written.values()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

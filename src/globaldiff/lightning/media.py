@@ -1,0 +1,115 @@
+"""Rendered clips during training: ground truth | generated, side by side with the speech.
+
+Every ``every_n_epochs`` validation epochs, rank 0 generates the first ``seconds`` of a validation
+recording from its audio and first true frames, and writes to ``<run_dir>/media/``:
+
+- ``clip-epoch{E:03d}-step{S:06d}.mp4``: the skeleton video (speech muxed in), and
+- ``fingertip-epoch{E:03d}-step{S:06d}.png``: the paper's fingertip-trajectory figure.
+
+Both are also logged to the trackers that take media: a wandb run gets the video and the figure,
+TensorBoard the figure. The renderer is :mod:`globaldiff.visualization`.
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+from pathlib import Path
+
+import lightning as L
+import torch
+
+log = logging.getLogger(__name__)
+
+__all__ = ["MediaCallback"]
+
+
+class MediaCallback(L.Callback):
+    """Render one validation clip every ``every_n_epochs`` (see the module docstring).
+
+    Args:
+        every_n_epochs: how often (in validation epochs) to render.
+        seconds: length of the clip (the recording's start).
+        recording: index of the validation recording to render.
+        on_train_end: also render once when training ends.
+    """
+
+    def __init__(
+        self,
+        every_n_epochs: int = 5,
+        seconds: float = 10.0,
+        recording: int = 0,
+        on_train_end: bool = True,
+    ) -> None:
+        self.every_n_epochs, self.seconds, self.recording = every_n_epochs, seconds, recording
+        self.render_at_end = on_train_end
+        self.written: list[dict[str, Path]] = []
+
+    def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.sanity_checking or (trainer.current_epoch + 1) % self.every_n_epochs:
+            return
+        self.render(trainer, pl_module)
+
+    def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if self.render_at_end:
+            self.render(trainer, pl_module)
+
+    @torch.no_grad()
+    def render(self, trainer: L.Trainer, pl_module: L.LightningModule) -> dict[str, Path] | None:
+        """Render now (rank 0 only); returns the written paths."""
+        if trainer.global_rank != 0 or not hasattr(pl_module, "generate"):
+            return None
+        import soundfile
+
+        from ..data.audio import SAMPLE_RATE, load_audio
+        from ..kinematics import Skeleton
+        from ..visualization import plot_fingertip_trajectories, render_video
+
+        recordings = trainer.datamodule.recordings("val")
+        if not recordings:
+            return None
+        recording = recordings[self.recording % len(recordings)]
+        fps = 30
+        frames = min(len(recording["motion"]), max(1, round(self.seconds * fps)))
+        device = pl_module.device
+        seed_frames = pl_module.hparams.seed_frames
+        out = pl_module.generate(
+            recording["audio"][None, :frames].to(device),
+            torch.tensor([recording["speaker"]], device=device),
+            recording["motion"][None, :seed_frames].to(device),
+        )
+        skeleton = Skeleton.smplx(recording["rest_joints"].float())
+        representation = pl_module.representation
+        truth = representation.positions(recording["motion"][:frames].float(), skeleton)
+        generated = representation.positions(out["motion"][0].float().cpu(), skeleton)
+        motions = {"ground truth": truth.numpy(), "generated": generated.numpy()}
+        tag = f"epoch{trainer.current_epoch:03d}-step{trainer.global_step:06d}"
+        media = Path(trainer.default_root_dir) / "media"
+        with tempfile.TemporaryDirectory() as scratch:
+            speech = Path(scratch) / "speech.wav"
+            waveform = load_audio(recording["wav"])[: frames * SAMPLE_RATE // fps]
+            soundfile.write(speech, waveform, SAMPLE_RATE)
+            paths = render_video(media / f"clip-{tag}.mp4", motions, fps, audio_path=speech)
+        figure = plot_fingertip_trajectories(motions, media / f"fingertip-{tag}.png", frames=frames)
+        paths["figure"] = media / f"fingertip-{tag}.png"
+        self._log(trainer, paths, figure, recording["id"])
+        self.written.append(paths)
+        return paths
+
+    @staticmethod
+    def _log(trainer: L.Trainer, paths: dict[str, Path], figure, caption: str) -> None:
+        from lightning.pytorch.loggers import TensorBoardLogger, WandbLogger
+
+        for logger in trainer.loggers:
+            if isinstance(logger, WandbLogger):
+                import wandb
+
+                logger.experiment.log(
+                    {
+                        "media/clip": wandb.Video(str(paths["video"]), caption=caption),
+                        "media/fingertip": wandb.Image(str(paths["figure"]), caption=caption),
+                        "trainer/global_step": trainer.global_step,
+                    }
+                )
+            elif isinstance(logger, TensorBoardLogger):
+                logger.experiment.add_figure("media/fingertip", figure, trainer.global_step)
