@@ -1,8 +1,11 @@
 # The one config tree of every GlobalDiff stage. Each group below mirrors one swappable part of
 # src/globaldiff/ and is instantiated with hydra.utils.instantiate.
-#   globaldiff-train task=vae                       pretrain the motion VAE (for L_m)
-#   globaldiff-train task=generator vae_ckpt_path=outputs/runs/vae/.../checkpoints/last.ckpt
-#   globaldiff-train model=paper representation=local loss.latent=0 trainer.max_steps=20
+#   globaldiff-train                                the quickstart: data, VAE, evaluator, generator,
+#                                                   evaluation, results table and a clip (offline)
+#   globaldiff-train task=vae                       pretrain the motion VAE (for L_m) on its own
+#   globaldiff-train task=generator model=paper representation=local loss.latent=0
+#   globaldiff-train -m '+ablation=glob(*)'         the paper's five ablation rows
+#   globaldiff-train experiment=paper_all_speakers  the paper's setting (4 GPUs)
 defaults:
   - paths: default
   - data: synthetic
@@ -10,19 +13,36 @@ defaults:
   - representation: global
   - model: small
   - loss: default
-  - task: generator
+  - task: quickstart
   - trainer: cpu
   - logger: csv
   - callbacks: default
+  - optional experiment: null
+  - optional debug: null
+  - optional hparams_search: null
   - _self_
 
 seed: 0
-# A pretrained MotionVAEModule checkpoint, needed by the generator when loss.latent > 0.
-vae_ckpt_path: null
-# The FGD evaluator checkpoint (globaldiff-train task=evaluator), for callbacks=evaluation.
-evaluator_ckpt_path: null
-# Resume training from a checkpoint (a path, or "last" for this run directory's last.ckpt).
+# The pretrained MotionVAEModule for L_m (loss.latent > 0): a checkpoint path, or "auto" to build
+# it once under pretrain.dir and share it with every job of the same data/model (null: none).
+vae_ckpt_path: auto
+# The FGD evaluator (task=evaluator) for evaluation: a path, or "auto" as above.
+evaluator_ckpt_path: auto
+# Resume training from a checkpoint: a path, or "last" for this run directory's last.ckpt (a run
+# with no last.ckpt yet starts fresh, so a requeued SLURM job can always pass ckpt_path=last).
 ckpt_path: null
+# How the shared "auto" VAE and evaluator are trained (trainer settings) and where they live.
+pretrain:
+  dir: ${paths.cache_dir}/pretrained
+  seed: 0
+  vae:
+    max_epochs: 12
+    max_steps: -1
+  evaluator:
+    max_epochs: 8
+    max_steps: -1
+# The metric train() returns to a sweeper (Optuna minimises it).
+optimized_metric: null
 # Where this run writes: Hydra's output directory (hydra.run.dir / the sweep subdir).
 run_dir: ${hydra:runtime.output_dir}
 # After training, evaluate the test split once with the best validation checkpoint.

@@ -17,6 +17,8 @@ FAST = [
     "trainer.log_every_n_steps=1",
     "data.batch_size=8",
     "trainer.enable_progress_bar=false",
+    "pretrain.vae.max_steps=4",
+    "pretrain.evaluator.max_steps=4",
 ]
 
 

@@ -44,3 +44,25 @@ def generator_ckpt(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("generator")
     result = train(compose_config(folder, ["task=generator", "loss.latent=0", *FAST]))
     return Path(result["last_ckpt"])
+
+
+@pytest.fixture(scope="session")
+def tiny_multirun(tmp_path_factory) -> Path:
+    """A real 4-job ablation multirun (2 rows x 2 seeds, a few steps each) through the command
+    line, sharing one pretrained evaluator: what globaldiff-report and the results notebook read."""
+    import subprocess
+    import sys
+
+    from .configs import FAST
+
+    root = tmp_path_factory.mktemp("multirun")
+    sweep = root / "sweep"
+    env = {**os.environ, "GLOBALDIFF_ROOT": str(root)}
+    env.pop("LOCAL_RANK", None)
+    done = subprocess.run(
+        [sys.executable, "-m", "globaldiff.cli.train", "-m", "+ablation=local,global_lj",
+         "seed=0,1", f"hydra.sweep.dir={sweep}", "print_config=false", *FAST],
+        cwd=root, env=env, capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return sweep

@@ -1,6 +1,10 @@
 # Train the GlobalDiff generator (flow matching + constraints) and its face branch.
 name: generator
 monitor: val/loss
+# After training: evaluate these splits with the best checkpoint (needs the evaluator) and write
+# results.json and results.md in the run directory; and render a ground truth | generated clip.
+evaluate_splits: []
+render_clip: false
 module:
   _target_: globaldiff.lightning.GlobalDiffModule
   lr: 2.0e-4

@@ -12,3 +12,6 @@ log_every_n_steps: 10
 gradient_clip_val: 1.0
 deterministic: false
 enable_progress_bar: true
+# Checkpoints are written to a temporary file and renamed: never half-written, even on kill -9.
+plugins:
+  - _target_: globaldiff.utils.checkpoint.AtomicCheckpointIO

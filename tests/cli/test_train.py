@@ -12,13 +12,20 @@ from ..configs import FAST, compose_config
 
 GROUPS = {
     "data": ["synthetic", "beat2_all", "beat2_speaker2"],
+    "paths": ["default"],
     "audio": ["librosa", "wavlm"],
+    "loss": ["default"],
     "representation": ["global", "local"],
     "model": ["small", "paper"],
-    "task": ["generator", "vae", "evaluator"],
-    "trainer": ["cpu", "gpu", "ddp", "ddp_sim"],
-    "logger": ["csv", "none"],
+    "task": ["quickstart", "generator", "vae", "evaluator"],
+    "trainer": ["cpu", "gpu", "ddp", "ddp_sim", "multinode"],
+    "logger": ["csv", "tensorboard", "wandb", "many", "none"],
     "callbacks": ["default", "evaluation", "media"],
+    "experiment": ["quickstart", "paper_all_speakers", "paper_speaker2"],
+    "debug": ["fast_dev_run", "overfit"],
+    "hparams_search": ["optuna", "ablation_grid"],
+    "hydra/launcher": ["basic", "slurm", "submitit_slurm"],
+    "+ablation": ["local", "global", "global_lj", "global_lj_ls", "global_lj_ls_lm"],
 }
 
 
@@ -27,14 +34,51 @@ GROUPS = {
 )
 def test_every_option_composes(tmp_path, group, option):
     cfg = compose_config(tmp_path, [f"{group}={option}"])
-    assert cfg.task.name in ("generator", "vae", "evaluator")
+    assert cfg.task.name in ("quickstart", "generator", "vae", "evaluator")
     assert cfg.data._target_.endswith("Beat2DataModule")
     assert cfg.model.generator.width in (128, 384)
 
 
 def test_configs_on_disk_are_the_ones_listed():
-    on_disk = {p.parent.name for p in CONFIG_DIR.glob("*/*.yaml")}
-    assert set(GROUPS) <= on_disk
+    on_disk = {str(p.parent.relative_to(CONFIG_DIR)): p.stem for p in CONFIG_DIR.glob("**/*.yaml")}
+    listed = {g.lstrip("+") for g in GROUPS}
+    assert set(on_disk) - {"."} <= listed
+    for group in listed:
+        names = {p.stem for p in (CONFIG_DIR / group).glob("*.yaml")}
+        assert names <= set(GROUPS.get(group, GROUPS.get(f"+{group}", []))), group
+
+
+def test_the_ablation_rows_are_the_papers():
+    rows = []
+    for name in GROUPS["+ablation"]:
+        cfg = compose_config(Path("/tmp/unused"), [f"+ablation={name}"])
+        rows.append(
+            (cfg.ablation.label, cfg.representation.kind, cfg.loss.anchor, cfg.loss.angular,
+             cfg.loss.latent, cfg.loss.position)
+        )  # fmt: skip
+    assert rows == [
+        ("local", "local", 0, 0, 0, 1.0),
+        ("global", "global", 0, 0, 0, 1.0),
+        ("global + L_j", "global", 1, 0, 0, 1.0),
+        ("global + L_j + L_s", "global", 1, 1, 0, 1.0),
+        ("global + L_j + L_s + L_m", "global", 1, 1, 0.2, 1.0),
+    ]
+
+
+def test_experiments_and_debug_configs_set_what_they_say(tmp_path):
+    paper = compose_config(tmp_path, ["experiment=paper_all_speakers"])
+    assert (paper.model.generator.width, paper.trainer.devices, paper.trainer.strategy) == (
+        384,
+        4,
+        "ddp",
+    )
+    assert paper.data.speakers == "all" and paper.data.batch_size == 32
+    assert list(compose_config(tmp_path, ["experiment=paper_speaker2"]).data.speakers) == [2]
+    assert compose_config(tmp_path, ["debug=fast_dev_run"]).trainer.fast_dev_run is True
+    assert compose_config(tmp_path, ["debug=overfit"]).trainer.overfit_batches == 4
+    main_job = compose_config(tmp_path, [])
+    assert main_job.task.name == "quickstart" and main_job.task.evaluate_splits == ["val", "test"]
+    assert main_job.vae_ckpt_path == "auto" and main_job.evaluator_ckpt_path == "auto"
 
 
 @pytest.mark.parametrize("representation", ["global", "local"])
@@ -56,7 +100,7 @@ def test_generator_trains_and_writes_checkpoints_and_logs(tmp_path, representati
 
 
 def test_latent_constraint_without_a_vae_is_a_clear_error(tmp_path):
-    cfg = compose_config(tmp_path, ["task=generator", *FAST])
+    cfg = compose_config(tmp_path, ["task=generator", "vae_ckpt_path=null", *FAST])
     with pytest.raises(ValueError, match=r"globaldiff-train task=vae.*vae_ckpt_path"):
         train(cfg)
 

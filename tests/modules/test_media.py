@@ -19,7 +19,7 @@ def test_training_writes_clips_and_figures(tmp_path):
     result = train(cfg)
     media = Path(result["run_dir"]) / "media"
     clips = sorted(media.glob("clip-*.mp4"))
-    figures = sorted(media.glob("fingertip-*.png"))
+    figures = sorted(media.glob("clip-*-fingertip.png"))
     assert [c.name for c in clips] == ["clip-epoch000-step000004.mp4"]
     assert len(figures) == 1
     kinds, seconds = media_streams(clips[0])

@@ -19,7 +19,7 @@ from .train import CONFIG_DIR
 
 log = logging.getLogger(__name__)
 
-__all__ = ["evaluate", "main", "print_results"]
+__all__ = ["evaluate", "main", "print_results", "results_markdown"]
 
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
@@ -86,6 +86,32 @@ def print_results(results: dict[str, Any]) -> None:
         ]
         table.add_row(label, *("-" if v is None else f"{v:.4f}" for v in cells))
     Console().print(table)
+
+
+_ROWS = (
+    ("model", ""),
+    ("ground truth", "gt_"),
+    ("random clip", "random_clip_"),
+    ("mean pose", "mean_pose_"),
+)
+_COLUMNS = ("fgd", "beat_align", "diversity", "face_mse", "face_lvd")
+
+
+def results_markdown(results: dict[str, Any], split: str = "") -> str:
+    """The table of :func:`print_results` as Markdown."""
+    sequences, frames = (int(results.get(k, 0)) for k in ("num_sequences", "num_frames"))
+    lines = [
+        f"### {split}: {sequences} sequences, {frames} frames",
+        "",
+        "| | FGD ↓ | BeatAlign ↑ | Diversity ↑ | face MSE ↓ | face LVD ↓ |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, prefix in _ROWS:
+        cells = [results.get(f"{prefix}{key}") for key in _COLUMNS]
+        lines.append(
+            f"| {label} | " + " | ".join("-" if v is None else f"{v:.4f}" for v in cells) + " |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="eval")

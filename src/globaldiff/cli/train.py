@@ -31,6 +31,8 @@ def _config_dir() -> Path:
 
 
 CONFIG_DIR = _config_dir()
+# Tasks that train the generator; quickstart adds pretraining, evaluation and a clip around it.
+GENERATOR_TASKS = ("generator", "quickstart")
 
 
 def load_config(
@@ -64,7 +66,7 @@ def build_module(cfg: DictConfig, audio_dim: int):
     from hydra.utils import instantiate
 
     kind = cfg.representation.kind
-    if cfg.task.name == "generator":
+    if cfg.task.name in GENERATOR_TASKS:
         from ..lightning import check_vae_given
 
         check_vae_given(cfg.loss.latent, cfg.vae_ckpt_path)
@@ -94,19 +96,41 @@ def _print_config(cfg: DictConfig) -> None:
     Console().print(Syntax(OmegaConf.to_yaml(cfg, resolve=False), "yaml", theme="ansi_dark"))
 
 
+def _resume_path(cfg: DictConfig, run_dir: Path) -> str | None:
+    ckpt_path = cfg.get("ckpt_path")
+    if ckpt_path != "last":
+        return ckpt_path
+    last = run_dir / "checkpoints" / "last.ckpt"
+    if last.is_file():
+        log.info("resuming from %s", last)
+        return str(last)
+    log.info("ckpt_path=last but %s does not exist yet: starting fresh", last)
+    return None
+
+
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Train the stage ``cfg.task`` and return its final metrics and checkpoint paths.
 
+    ``vae_ckpt_path=auto`` / ``evaluator_ckpt_path=auto`` are resolved first (built once and
+    shared, see :mod:`globaldiff.pretrained`). A generator task with ``task.evaluate_splits``
+    evaluates those splits after training (rank 0, best checkpoint) and writes ``results.json``
+    and ``results.md``; ``task.render_clip`` renders ground truth | generated to ``media/``.
+
     Returns ``{"metrics": {name: float}, "run_dir": str, "last_ckpt": str | None,
-    "best_ckpt": str | None}``.
+    "best_ckpt": str | None, "results": {split: {metric: float}}}``.
     """
     import lightning as L
     from hydra.utils import instantiate
 
+    from ..distributed import finish_job, rank_zero
+    from ..pretrained import resolve_auto_checkpoints
+    from ..tracking import finish_trackers, log_config
+
     run_dir = Path(cfg.run_dir)
-    L.seed_everything(cfg.seed, workers=True)
-    if cfg.get("print_config") and int(os.environ.get("LOCAL_RANK", 0)) == 0:
+    if cfg.get("print_config") and rank_zero():
         _print_config(cfg)
+    resolve_auto_checkpoints(cfg)
+    L.seed_everything(cfg.seed, workers=True)
     audio = instantiate(cfg.audio)
     data_overrides = dict(cfg.task.get("data_overrides") or {})
     data = instantiate(
@@ -118,10 +142,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     trainer = instantiate(
         cfg.trainer, callbacks=callbacks, logger=loggers or False, default_root_dir=str(run_dir)
     )
-    ckpt_path = cfg.get("ckpt_path")
-    if ckpt_path == "last":
-        ckpt_path = str(run_dir / "checkpoints" / "last.ckpt")
-    trainer.fit(module, datamodule=data, ckpt_path=ckpt_path)
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    if trainer.global_rank == 0:
+        log_config(loggers, {"config": resolved})
+        from ..utils.io import atomic_output
+
+        with atomic_output(run_dir / "config_resolved.yaml") as tmp:
+            tmp.write_text(OmegaConf.to_yaml(resolved))
+    trainer.fit(module, datamodule=data, ckpt_path=_resume_path(cfg, run_dir))
     checkpoints = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
     best = next((c.best_model_path for c in checkpoints if c.monitor and c.best_model_path), None)
     last = next((c.last_model_path for c in checkpoints if c.last_model_path), None)
@@ -131,18 +159,112 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         metrics |= {
             k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("test/")
         }
+    is_rank_zero = trainer.global_rank == 0
+    finish_job()  # the process group ends here; what follows runs on rank 0 alone
+    results: dict[str, dict[str, float]] = {}
+    if is_rank_zero and cfg.task.name in GENERATOR_TASKS:
+        generator = module
+        if best or last:
+            from ..lightning import GlobalDiffModule
+
+            generator = GlobalDiffModule.load_from_checkpoint(best or last, map_location="cpu")
+        generator = generator.cpu().eval()
+        if cfg.task.get("evaluate_splits"):
+            results = _evaluate_after_training(cfg, generator, data, run_dir, best or last)
+            for split, values in results.items():
+                metrics |= {f"{split}/{k}": v for k, v in values.items()}
+        if cfg.task.get("render_clip"):
+            from ..lightning.media import render_comparison
+
+            split = "test" if "test" in data.cache.splits else "val"
+            render_comparison(generator, data.recordings(split)[0], run_dir / "media" / "clip.mp4")
+    if is_rank_zero:
+        finish_trackers(loggers)
     return {
         "metrics": metrics,
         "run_dir": str(run_dir),
         "last_ckpt": last,
         "best_ckpt": best,
+        "results": results,
     }
 
 
+def _evaluate_after_training(
+    cfg: DictConfig, generator, data, run_dir: Path, checkpoint: str | None
+) -> dict[str, dict[str, float]]:
+    """Evaluate ``task.evaluate_splits``; write ``results.json`` and ``results.md``."""
+    import json
+
+    from ..lightning.evaluation import evaluate_split, load_mean_speed, training_mean_speed
+    from ..lightning.evaluator_module import EvaluatorModule
+    from ..utils.io import atomic_output
+    from .eval import print_results, results_markdown
+
+    if not cfg.get("evaluator_ckpt_path"):
+        raise ValueError(
+            "task.evaluate_splits needs the FGD evaluator: set evaluator_ckpt_path=auto (the "
+            "default) or a checkpoint of globaldiff-train task=evaluator"
+        )
+    evaluator = EvaluatorModule.load_from_checkpoint(cfg.evaluator_ckpt_path, map_location="cpu")
+    # BeatAlign's speed normaliser: BEAT2's file when configured, else the training split's own.
+    speed_path = (cfg.get("callbacks") or {}).get("evaluation", {}).get("mean_speed_path")
+    if speed_path:
+        mean_speed, speed_source = load_mean_speed(speed_path), str(speed_path)
+    else:
+        mean_speed = training_mean_speed(data.recordings("train"), generator.representation)
+        speed_source = "training split"
+    results = {}
+    for split in cfg.task.evaluate_splits:
+        if split not in data.cache.splits:
+            log.warning("no %s split in this data: not evaluated", split)
+            continue
+        results[split] = evaluate_split(
+            generator, evaluator, data.recordings(split), seed=cfg.seed, mean_speed=mean_speed
+        )
+        print_results({**results[split], "split": split})
+    ablation = cfg.get("ablation") or {}
+    record = {
+        "task": cfg.task.name,
+        "ablation": ablation.get("name"),
+        "ablation_label": ablation.get("label"),
+        "representation": cfg.representation.kind,
+        "loss": {
+            k: float(cfg.loss[k])
+            for k in ("simple", "position", "anchor", "angular", "latent", "seed")
+        },
+        "seed": int(cfg.seed),
+        "overrides": _job_overrides(),
+        "run_dir": str(run_dir),
+        "checkpoint": checkpoint,
+        "evaluator": str(cfg.evaluator_ckpt_path),
+        "mean_speed": speed_source,
+        "splits": results,
+    }
+    with atomic_output(run_dir / "results.json") as tmp:
+        tmp.write_text(json.dumps(record, indent=2, sort_keys=True))
+    with atomic_output(run_dir / "results.md") as tmp:
+        tmp.write_text("\n".join(results_markdown(v, split) for split, v in results.items()))
+    return results
+
+
+def _job_overrides() -> list[str]:
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return []
+    try:
+        return list(HydraConfig.get().overrides.task)
+    except Exception:  # a config composed without its Hydra node (tests, notebooks)
+        return []
+
+
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="train")
-def main(cfg: DictConfig) -> None:
+def main(cfg: DictConfig) -> float | None:
     from hydra.errors import InstantiationException
 
+    from ..distributed import finish_job, prepare_job
+
+    prepare_job()
     try:
         result = train(cfg)
     except InstantiationException as error:  # report the user's error, not Hydra's wrapper
@@ -154,9 +276,19 @@ def main(cfg: DictConfig) -> None:
     except (FileNotFoundError, ValueError) as error:
         log.error("%s", error)
         raise SystemExit(2) from error
+    finally:
+        finish_job()
     log.info("run directory: %s", result["run_dir"])
     if result["last_ckpt"]:
         log.info("last checkpoint: %s", result["last_ckpt"])
+    metric = cfg.get("optimized_metric")
+    if metric:  # the objective of a sweeper (Optuna)
+        if metric not in result["metrics"]:
+            raise ValueError(
+                f"optimized_metric {metric!r} was not logged; have {sorted(result['metrics'])}"
+            )
+        return result["metrics"][metric]
+    return None
 
 
 if __name__ == "__main__":

@@ -39,6 +39,26 @@ def load_mean_speed(path: str | Path | None) -> np.ndarray | None:
     return speed.astype(np.float32)
 
 
+def training_mean_speed(recordings: list[dict[str, Any]], representation) -> np.ndarray:
+    """Per-joint mean speed ``(55,)`` over ``recordings`` (a data module's training split): the
+    BeatAlign normaliser of BEAT2's ``mean_vel_smplxflame_30.npy``, computed the same way for any
+    corpus (the synthetic one has no such file)."""
+    from ..kinematics import Skeleton
+    from ..metrics.beat_align import joint_speed
+
+    total, frames = np.zeros(55), 0
+    with torch.no_grad():
+        for recording in recordings:
+            skeleton = Skeleton.smplx(recording["rest_joints"].float())
+            positions = representation.positions(recording["motion"].float(), skeleton)
+            speed = joint_speed(positions.numpy())
+            total += speed.sum(axis=0)
+            frames += len(speed)
+    if frames == 0:
+        raise ValueError("no training recordings to compute the mean joint speed from")
+    return (total / frames).astype(np.float32)
+
+
 def _rank_and_world() -> tuple[int, int]:
     if torch.distributed.is_available() and torch.distributed.is_initialized():
         return torch.distributed.get_rank(), torch.distributed.get_world_size()
@@ -79,6 +99,28 @@ def evaluate_recordings(
         }
         waveform = load_audio(recording["wav"])
         evaluation.update(recording, representation, predictions, waveform=waveform)
+
+
+def evaluate_split(
+    generator: GlobalDiffModule,
+    evaluator: EvaluatorModule,
+    recordings: list[dict[str, Any]],
+    seed: int = 0,
+    steps: int | None = None,
+    precision: str = "32",
+    mean_speed: np.ndarray | None = None,
+    face_model_path: str | None = None,
+) -> dict[str, float]:
+    """Every metric of the model and its baselines over whole ``recordings``, in this process
+    alone (no Trainer, no process group): what a job reports after training."""
+    evaluation = _make_evaluation(generator, evaluator, mean_speed, face_model_path)
+    evaluate_recordings(
+        generator, recordings, evaluation, list(range(len(recordings))), _mean_pose(generator),
+        seed, steps, precision,
+    )  # fmt: skip
+    return {
+        k: int(v) if k.startswith("num_") else float(v) for k, v in evaluation.compute().items()
+    }
 
 
 def _make_evaluation(

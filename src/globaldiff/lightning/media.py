@@ -4,7 +4,7 @@ Every ``every_n_epochs`` validation epochs, rank 0 generates the first ``seconds
 recording from its audio and first true frames, and writes to ``<run_dir>/media/``:
 
 - ``clip-epoch{E:03d}-step{S:06d}.mp4``: the skeleton video (speech muxed in), and
-- ``fingertip-epoch{E:03d}-step{S:06d}.png``: the paper's fingertip-trajectory figure.
+- ``clip-epoch{E:03d}-step{S:06d}-fingertip.png``: the paper's fingertip-trajectory figure.
 
 Both are also logged to the trackers that take media: a wandb run gets the video and the figure,
 TensorBoard the figure. The renderer is :mod:`globaldiff.visualization`.
@@ -21,7 +21,52 @@ import torch
 
 log = logging.getLogger(__name__)
 
-__all__ = ["MediaCallback"]
+__all__ = ["MediaCallback", "render_comparison"]
+
+
+@torch.no_grad()
+def render_comparison(
+    module: L.LightningModule,
+    recording: dict,
+    out_path: str | Path,
+    seconds: float = 10.0,
+    fps: int = 30,
+) -> tuple[dict[str, Path], object]:
+    """Generate the first ``seconds`` of ``recording`` (a ``Beat2DataModule.recordings`` item)
+    from its audio and first true frames, and render ground truth | generated with its speech to
+    ``out_path``; the fingertip figure goes beside it (``<stem>-fingertip.png``).
+
+    Returns the written paths (``video``, ``figure``) and the matplotlib figure.
+    """
+    import soundfile
+
+    from ..data.audio import SAMPLE_RATE, load_audio
+    from ..kinematics import Skeleton
+    from ..visualization import plot_fingertip_trajectories, render_video
+
+    out_path = Path(out_path)
+    frames = min(len(recording["motion"]), max(1, round(seconds * fps)))
+    device = module.device
+    seed_frames = module.hparams.seed_frames
+    out = module.generate(
+        recording["audio"][None, :frames].to(device),
+        torch.tensor([recording["speaker"]], device=device),
+        recording["motion"][None, :seed_frames].to(device),
+    )
+    skeleton = Skeleton.smplx(recording["rest_joints"].float())
+    representation = module.representation
+    truth = representation.positions(recording["motion"][:frames].float(), skeleton)
+    generated = representation.positions(out["motion"][0].float().cpu(), skeleton)
+    motions = {"ground truth": truth.numpy(), "generated": generated.numpy()}
+    with tempfile.TemporaryDirectory() as scratch:
+        speech = Path(scratch) / "speech.wav"
+        waveform = load_audio(recording["wav"])[: frames * SAMPLE_RATE // fps]
+        soundfile.write(speech, waveform, SAMPLE_RATE)
+        paths = render_video(out_path, motions, fps, audio_path=speech)
+    figure_path = out_path.with_name(f"{out_path.stem}-fingertip.png")
+    figure = plot_fingertip_trajectories(motions, figure_path, frames=frames)
+    paths["figure"] = figure_path
+    return paths, figure
 
 
 class MediaCallback(L.Callback):
@@ -59,39 +104,15 @@ class MediaCallback(L.Callback):
         """Render now (rank 0 only); returns the written paths."""
         if trainer.global_rank != 0 or not hasattr(pl_module, "generate"):
             return None
-        import soundfile
-
-        from ..data.audio import SAMPLE_RATE, load_audio
-        from ..kinematics import Skeleton
-        from ..visualization import plot_fingertip_trajectories, render_video
-
         recordings = trainer.datamodule.recordings("val")
         if not recordings:
             return None
         recording = recordings[self.recording % len(recordings)]
-        fps = 30
-        frames = min(len(recording["motion"]), max(1, round(self.seconds * fps)))
-        device = pl_module.device
-        seed_frames = pl_module.hparams.seed_frames
-        out = pl_module.generate(
-            recording["audio"][None, :frames].to(device),
-            torch.tensor([recording["speaker"]], device=device),
-            recording["motion"][None, :seed_frames].to(device),
-        )
-        skeleton = Skeleton.smplx(recording["rest_joints"].float())
-        representation = pl_module.representation
-        truth = representation.positions(recording["motion"][:frames].float(), skeleton)
-        generated = representation.positions(out["motion"][0].float().cpu(), skeleton)
-        motions = {"ground truth": truth.numpy(), "generated": generated.numpy()}
         tag = f"epoch{trainer.current_epoch:03d}-step{trainer.global_step:06d}"
         media = Path(trainer.default_root_dir) / "media"
-        with tempfile.TemporaryDirectory() as scratch:
-            speech = Path(scratch) / "speech.wav"
-            waveform = load_audio(recording["wav"])[: frames * SAMPLE_RATE // fps]
-            soundfile.write(speech, waveform, SAMPLE_RATE)
-            paths = render_video(media / f"clip-{tag}.mp4", motions, fps, audio_path=speech)
-        figure = plot_fingertip_trajectories(motions, media / f"fingertip-{tag}.png", frames=frames)
-        paths["figure"] = media / f"fingertip-{tag}.png"
+        paths, figure = render_comparison(
+            pl_module, recording, media / f"clip-{tag}.mp4", self.seconds
+        )
         self._log(trainer, paths, figure, recording["id"])
         self.written.append(paths)
         return paths

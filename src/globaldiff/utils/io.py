@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import socket
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,6 +30,41 @@ def atomic_output(path: str | Path) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def _host() -> str:
+    return socket.gethostname().replace(".", "-")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def remove_stale_staging(path: str | Path) -> list[Path]:
+    """Remove the staging folders of :func:`atomic_directory` for ``path`` that were left by a
+    process of this host that no longer runs (killed mid-build); returns what was removed.
+
+    Folders of live processes, and of other hosts (a shared file system), are left alone.
+    """
+    path = Path(path)
+    removed = []
+    if not path.parent.is_dir():
+        return removed
+    for candidate in path.parent.glob(f".{path.name}.{_host()}.*.partial"):
+        try:
+            pid = int(candidate.name.rsplit(".", 3)[-3])
+        except (ValueError, IndexError):
+            continue
+        if not _alive(pid):
+            shutil.rmtree(candidate, ignore_errors=True)
+            removed.append(candidate)
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_directory(path: str | Path, replace: bool = False) -> Iterator[Path]:
     """Yield an empty staging folder beside ``path``; publish it as ``path`` if the block succeeds.
@@ -37,11 +73,13 @@ def atomic_directory(path: str | Path, replace: bool = False) -> Iterator[Path]:
     An existing empty ``path`` is simply replaced; an existing non-empty one raises
     ``FileExistsError`` (also when another process published first) unless ``replace``, in which
     case the old folder steps aside, the new one takes its place and the old one is deleted (and is
-    put back if the swap fails). On error the staging folder is removed.
+    put back if the swap fails). On error the staging folder is removed; one left by a killed
+    process (``kill -9`` skips every cleanup) is removed by the next call for the same ``path``.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    staging = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.partial")
+    remove_stale_staging(path)
+    staging = path.with_name(f".{path.name}.{_host()}.{os.getpid()}.{uuid.uuid4().hex[:8]}.partial")
     staging.mkdir()
     try:
         yield staging

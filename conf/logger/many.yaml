@@ -1,0 +1,5 @@
+# CSV, TensorBoard and wandb together.
+defaults:
+  - csv
+  - tensorboard
+  - wandb

@@ -1,0 +1,12 @@
+# Weights & Biases: online when an API key is configured (WANDB_API_KEY or `wandb login`), offline
+# otherwise (runs land in <run_dir>/wandb/offline-run-*; upload later with `wandb sync <that dir>`).
+# One wandb run per job: a multirun finishes each job's run before the next starts.
+wandb:
+  _target_: globaldiff.tracking.wandb_logger
+  save_dir: ${run_dir}
+  project: globaldiff
+  name: ${task.name}-${oc.select:ablation.name,run}-seed${seed}
+  group: ${oc.select:ablation.group,null}
+  tags: ["${task.name}", "${representation.kind}"]
+  mode: auto  # auto | online | offline | disabled
+  log_model: false

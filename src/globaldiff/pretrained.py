@@ -1,0 +1,133 @@
+"""Pretrained artefacts shared by many jobs: the L_m motion VAE and the FGD evaluator.
+
+``vae_ckpt_path=auto`` and ``evaluator_ckpt_path=auto`` (the defaults) resolve to a checkpoint
+under ``pretrain.dir`` keyed by everything that determines it (data selection, model config,
+module settings, representation for the VAE, training length, seed). The first job that needs one
+builds it (in a staging folder, renamed into place, under a file lock so parallel sweep jobs wait
+rather than train it twice); every later job, sweep point and seed finds it. All ablation rows are
+therefore scored by the same frozen evaluator.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+log = logging.getLogger(__name__)
+
+__all__ = ["pretrained_checkpoint", "pretrained_key", "resolve_auto_checkpoints"]
+
+# Data settings that change what a model learns; batch sizes, workers and progress bars do not.
+_DATA_IGNORED = ("batch_size", "eval_batch_size", "num_workers", "progress", "cache_dir")
+
+
+def _task_config(task: str) -> DictConfig:
+    from .cli.train import CONFIG_DIR
+
+    return OmegaConf.load(CONFIG_DIR / "task" / f"{task}.yaml")
+
+
+def pretrained_key(cfg: DictConfig, task: str) -> dict:
+    """What determines the ``task`` (``"vae"`` or ``"evaluator"``) checkpoint for ``cfg``."""
+    data = OmegaConf.to_container(cfg.data, resolve=True)
+    data = {k: v for k, v in data.items() if k not in _DATA_IGNORED}
+    task_cfg = _task_config(task)
+    overrides = task_cfg.get("data_overrides")
+    overrides = OmegaConf.to_container(overrides, resolve=True) if overrides else {}
+    key = {
+        "task": task,
+        "data": {**data, **overrides},
+        "model": OmegaConf.to_container(cfg.model[task], resolve=True),
+        "module": OmegaConf.to_container(task_cfg.module, resolve=True),
+        "training": OmegaConf.to_container(cfg.pretrain[task], resolve=True),
+        "seed": int(cfg.pretrain.seed),
+    }
+    if task == "vae":  # the evaluator reads local rotations whatever the representation
+        key["representation"] = cfg.representation.kind
+    return key
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def pretrained_checkpoint(cfg: DictConfig, task: str) -> Path:
+    """Find or build the ``task`` checkpoint for ``cfg``; returns its ``last.ckpt``."""
+    from .cli.train import train
+    from .utils.io import atomic_directory
+
+    key = pretrained_key(cfg, task)
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:12]
+    folder = Path(cfg.pretrain.dir) / f"{task}-{digest}"
+    ckpt = folder / "checkpoints" / "last.ckpt"
+    if ckpt.is_file():
+        log.info("reusing the pretrained %s at %s", task, ckpt)
+        return ckpt
+    with _locked(Path(cfg.pretrain.dir) / f".{task}-{digest}.lock"):
+        if ckpt.is_file():  # built by another job while this one waited
+            return ckpt
+        log.info("pretraining the %s once for every job that shares it: %s", task, folder)
+        with atomic_directory(folder) as staging:
+            sub = _pretraining_config(cfg, task, staging)
+            result = train(sub)
+            if not result["last_ckpt"]:
+                raise RuntimeError(f"pretraining the {task} wrote no checkpoint in {staging}")
+            (staging / "key.json").write_text(json.dumps(key, indent=2, sort_keys=True))
+    return ckpt
+
+
+def _pretraining_config(cfg: DictConfig, task: str, run_dir: Path) -> DictConfig:
+    """``cfg`` with the ``task`` stage, one device, CSV logging and default callbacks."""
+    from .cli.train import CONFIG_DIR
+
+    sub = cfg.copy()
+    with open_dict(sub):
+        sub.task = _task_config(task)
+        sub.run_dir = str(run_dir)
+        sub.seed = int(cfg.pretrain.seed)
+        sub.callbacks = OmegaConf.load(CONFIG_DIR / "callbacks" / "default.yaml")
+        sub.logger = OmegaConf.load(CONFIG_DIR / "logger" / "csv.yaml")
+        sub.trainer.devices = 1
+        sub.trainer.num_nodes = 1
+        sub.trainer.strategy = "auto"
+        sub.trainer.fast_dev_run = False
+        sub.trainer.overfit_batches = 0.0
+        sub.trainer.val_check_interval = None
+        sub.trainer.max_steps = -1
+        for name, value in cfg.pretrain[task].items():
+            sub.trainer[name] = value
+        sub.test = False
+        sub.print_config = False
+        sub.ckpt_path = None
+        sub.vae_ckpt_path = None
+        sub.evaluator_ckpt_path = None
+    return sub
+
+
+def resolve_auto_checkpoints(cfg: DictConfig) -> None:
+    """Replace ``vae_ckpt_path=auto`` / ``evaluator_ckpt_path=auto`` in ``cfg`` by real paths
+    (``null`` where the job does not need one), building what is missing."""
+    needs_vae = cfg.task.name in ("generator", "quickstart") and float(cfg.loss.latent) > 0
+    callbacks = cfg.get("callbacks") or {}
+    needs_evaluator = bool(cfg.task.get("evaluate_splits")) or "evaluation" in callbacks
+    with open_dict(cfg):
+        if cfg.get("vae_ckpt_path") == "auto":
+            cfg.vae_ckpt_path = str(pretrained_checkpoint(cfg, "vae")) if needs_vae else None
+        if cfg.get("evaluator_ckpt_path") == "auto":
+            cfg.evaluator_ckpt_path = (
+                str(pretrained_checkpoint(cfg, "evaluator")) if needs_evaluator else None
+            )

@@ -1,0 +1,135 @@
+"""The experiment framework end to end: every stage under fast_dev_run, the quickstart pipeline,
+shared pretrained artefacts, resume, trackers, DDP and multiruns (subprocesses, like a user)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from globaldiff.cli.train import train
+
+from ..configs import FAST, compose_config
+
+PROJECT = Path(__file__).resolve().parents[2]
+
+
+def run_train(args: list[str], cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess:
+    env = {**os.environ, "GLOBALDIFF_ROOT": str(cwd), "WANDB_MODE": "offline"}
+    env.pop("LOCAL_RANK", None)
+    done = subprocess.run(
+        [sys.executable, "-m", "globaldiff.cli.train", *args],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return done
+
+
+@pytest.mark.parametrize("task", ["vae", "evaluator", "generator", "quickstart"])
+def test_fast_dev_run_of_every_stage(tmp_path, task):
+    cfg = compose_config(tmp_path, [f"task={task}", "debug=fast_dev_run", *FAST[-2:]])
+    result = train(cfg)
+    assert result["metrics"]["train/loss"] > 0
+    if task == "quickstart":  # evaluated in memory (fast_dev_run writes no checkpoint)
+        record = json.loads((Path(result["run_dir"]) / "results.json").read_text())
+        assert set(record["splits"]) == {"val", "test"}
+        assert record["splits"]["test"]["num_sequences"] >= 1
+        assert (Path(result["run_dir"]) / "media" / "clip.mp4").is_file()
+
+
+def test_pretrained_vae_and_evaluator_are_built_once_and_shared(tmp_path):
+    from globaldiff.pretrained import pretrained_checkpoint
+
+    cfg = compose_config(tmp_path / "a", ["task=quickstart", *FAST])
+    first = pretrained_checkpoint(cfg, "vae"), pretrained_checkpoint(cfg, "evaluator")
+    stamps = [p.stat().st_mtime_ns for p in first]
+    other = compose_config(tmp_path / "b", ["task=quickstart", "+ablation=local", "seed=3", *FAST])
+    other.pretrain.dir = cfg.pretrain.dir
+    assert pretrained_checkpoint(other, "evaluator") == first[1]  # any representation and seed
+    assert [p.stat().st_mtime_ns for p in first] == stamps  # found, not retrained
+    assert pretrained_checkpoint(other, "vae") != first[0]  # the VAE encodes the representation
+    assert json.loads((first[0].parents[1] / "key.json").read_text())["task"] == "vae"
+
+
+def test_resume_from_last_continues_the_step_count(tmp_path):
+    overrides = ["task=generator", "loss.latent=0", *FAST]
+    first = train(compose_config(tmp_path, overrides))
+    assert torch.load(first["last_ckpt"], weights_only=False)["global_step"] == 4
+    resumed = train(compose_config(tmp_path, [*overrides, "ckpt_path=last", "trainer.max_steps=8"]))
+    state = torch.load(resumed["last_ckpt"], weights_only=False)
+    assert state["global_step"] == 8
+    assert state["optimizer_states"][0]["state"]  # Adam moments came along
+    assert "ema.blocks.0.attention.in_proj_weight" in state["state_dict"] or any(
+        k.startswith("ema.") for k in state["state_dict"]
+    )
+    # A missing explicit checkpoint is an error, not a fresh start.
+    with pytest.raises((FileNotFoundError, ValueError, RuntimeError)):
+        train(compose_config(tmp_path / "x", [*overrides, f"ckpt_path={tmp_path}/none.ckpt"]))
+
+
+def test_ckpt_path_last_without_a_checkpoint_starts_fresh(tmp_path):
+    result = train(
+        compose_config(tmp_path, ["task=generator", "loss.latent=0", "ckpt_path=last", *FAST])
+    )
+    assert torch.load(result["last_ckpt"], weights_only=False)["global_step"] == 4
+
+
+def test_wandb_offline_one_run_per_job_and_tensorboard(tmp_path, monkeypatch):
+    import wandb
+
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))  # no ~/.netrc key: offline
+    runs = []
+    for seed in (0, 1):
+        cfg = compose_config(
+            tmp_path / f"job{seed}",
+            ["task=generator", "loss.latent=0", "logger=many", f"seed={seed}", *FAST],
+        )
+        result = train(cfg)
+        assert wandb.run is None  # finished before the next job
+        run_dir = Path(result["run_dir"])
+        runs += list((run_dir / "wandb").glob("offline-run-*"))
+        assert list((run_dir / "tensorboard").glob("events.out.tfevents.*"))
+        assert (run_dir / "metrics.csv").is_file() and (run_dir / "config_resolved.yaml").is_file()
+    assert len(runs) == 2 and len({r.name for r in runs}) == 2
+    assert not (tmp_path / ".cache" / "wandb").exists()
+
+
+def test_ddp_sim_multirun_trains_each_job_on_two_processes_over_all_data(tmp_path):
+    sweep = tmp_path / "sweep"
+    run_train(
+        ["-m", "trainer=ddp_sim", "task=generator", "loss.latent=0", "seed=0,1",
+         "+callbacks.coverage._target_=globaldiff.lightning.coverage.TrainingCoverage",
+         f"hydra.sweep.dir={sweep}", "print_config=false", *FAST],
+        tmp_path,
+    )  # fmt: skip
+    jobs = sorted(p for p in sweep.iterdir() if p.is_dir() and not p.name.startswith("."))
+    assert [j.name for j in jobs] == ["0", "1"]  # one directory per job, none per rank
+    for job in jobs:
+        ranks = [json.loads(p.read_text()) for p in sorted((job / "coverage").glob("rank*.json"))]
+        assert [r["rank"] for r in ranks] == [0, 1]
+        assert all(r["world_size"] == 2 for r in ranks)
+        assert ranks[0]["pid"] != ranks[1]["pid"]
+        seen = set(ranks[0]["indices"]) | set(ranks[1]["indices"])
+        assert seen == set(range(ranks[0]["dataset_size"]))
+        assert (job / "checkpoints" / "last.ckpt").is_file()
+        # rank 1 logs beside rank 0 (train_ddp_process_1.log), it makes no folder of its own
+        assert not [p for p in job.iterdir() if p.is_dir() and p.name.startswith("train_ddp")]
+        assert (job / "train_ddp_process_1.log").is_file()
+
+
+def test_single_ddp_sim_run_leaves_one_run_directory(tmp_path):
+    run_dir = tmp_path / "outputs" / "one"
+    run_train(
+        ["trainer=ddp_sim", "task=generator", "loss.latent=0", f"hydra.run.dir={run_dir}",
+         "+callbacks.coverage._target_=globaldiff.lightning.coverage.TrainingCoverage", *FAST],
+        tmp_path,
+    )  # fmt: skip
+    assert [p.name for p in (tmp_path / "outputs").iterdir()] == ["one"]
+    assert len(list((run_dir / "coverage").glob("rank*.json"))) == 2

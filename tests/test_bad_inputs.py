@@ -1,0 +1,239 @@
+"""Every row of the README's bad-input table: the input a user can get wrong, and the one clear
+message it gets. ``CASES`` and the README table list the same cases (checked below)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile
+
+from globaldiff.data import (
+    LibrosaFeatures,
+    PretrainedSpeechFeatures,
+    build_cache,
+    check_recording,
+    load_beat2_motion,
+    select_recordings,
+)
+from globaldiff.generation import SpeechToMotion, find_audio_files
+from globaldiff.kinematics import Skeleton
+from globaldiff.representation import MotionRepresentation
+
+from .data.conftest import write_recording, write_split
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def corpus(tmp: Path, rows=(("1_a_0_1_1", "train"),), **fields) -> Path:
+    root = tmp / "beat_english_v2.0.0"
+    for k, (recording_id, _) in enumerate(rows):
+        write_recording(root, recording_id, 90, seed=k, **(fields if k == 0 else {}))
+    write_split(root, list(rows))
+    return root
+
+
+def npz(tmp: Path, **fields) -> Path:
+    return corpus(tmp, **fields) / "smplxflame_30" / "1_a_0_1_1.npz"
+
+
+def speech(path: Path, seconds: float, amplitude: float = 0.3) -> Path:
+    t = np.arange(round(seconds * 16_000)) / 16_000
+    soundfile.write(path, amplitude * np.sin(2 * np.pi * 150 * t), 16_000)
+    return path
+
+
+def _bad_split_header(tmp):
+    root = corpus(tmp)
+    (root / "train_test_split.csv").write_text("name,split\n1_a_0_1_1,train\n")
+    return lambda: select_recordings(root)
+
+
+def _mismatched_audio(tmp):
+    root = corpus(tmp, rows=(("1_a_0_1_1", "train"),))
+    write_recording(root, "1_a_0_1_1", 90, seed=0, audio_seconds=6.0)
+    return lambda: check_recording(select_recordings(root)[0])
+
+
+def _missing_wav(tmp):
+    root = corpus(tmp)
+    (root / "wave16k" / "1_a_0_1_1.wav").unlink()
+    return lambda: check_recording(select_recordings(root)[0])
+
+
+def _missing_rest_joints(tmp):
+    root = corpus(tmp, rows=(("1_a_0_1_1", "train"), ("2_b_0_1_1", "test")))
+    return lambda: build_cache(
+        tmp / "cache", select_recordings(root), MotionRepresentation(), LibrosaFeatures(),
+        {1: Skeleton.smplx().rest_joints.numpy()}, rest_joint_source="table.npz", progress=False,
+    )  # fmt: skip
+
+
+def _same_names(tmp: Path) -> list[Path]:
+    (tmp / "other").mkdir()
+    return [speech(tmp / "x.wav", 1.0), speech(tmp / "other" / "x.wav", 1.0)]
+
+
+def _garbage(path: Path) -> Path:
+    path.write_bytes(b"this is not what it claims to be" * 32)
+    return path
+
+
+# case -> (make the bad input under a temporary folder and return the call that must fail,
+#          the message it must give)
+DATA_CASES = {
+    "corpus root missing": (
+        lambda tmp: lambda: select_recordings(tmp / "nowhere"),
+        "BEAT2 root not found",
+    ),
+    "not a corpus root": (
+        lambda tmp: lambda: select_recordings(tmp),
+        r"is not a BEAT2 corpus root: missing",
+    ),
+    "split file header": (_bad_split_header, r"the first line must be the header 'id,type'"),
+    "unknown split type": (
+        lambda tmp: lambda: select_recordings(corpus(tmp, rows=(("1_a_0_1_1", "dev"),))),
+        r"unknown split type 'dev' for 1_a_0_1_1",
+    ),
+    "recording listed twice": (
+        lambda tmp: (
+            lambda: select_recordings(
+                corpus(tmp, rows=(("1_a_0_1_1", "train"), ("1_a_0_1_1", "test")))
+            )
+        ),
+        "1_a_0_1_1 is listed twice",
+    ),
+    "empty selection": (
+        lambda tmp: lambda: select_recordings(corpus(tmp), speakers=[9]),
+        r"no recordings in .* for speakers=\[9\].*the corpus has speakers \[1\]",
+    ),
+    "motion file missing": (
+        lambda tmp: lambda: load_beat2_motion(tmp / "x.npz"),
+        "BEAT2 motion file not found",
+    ),
+    "motion file unreadable": (
+        lambda tmp: lambda: load_beat2_motion(_garbage(tmp / "x.npz")),
+        r"cannot read .*x.npz as an npz file",
+    ),
+    "motion keys missing": (
+        lambda tmp: lambda: load_beat2_motion(_strip(npz(tmp), "expressions")),
+        r"missing keys \['expressions'\]",
+    ),
+    "motion shape": (
+        lambda tmp: lambda: load_beat2_motion(npz(tmp, poses=np.zeros((90, 160), np.float32))),
+        r"'poses' must have shape \(T, 165\), got \(90, 160\)",
+    ),
+    "NaN in motion": (
+        lambda tmp: lambda: load_beat2_motion(npz(tmp, trans=np.full((90, 3), np.nan))),
+        "'trans' contains NaN or infinite values",
+    ),
+    "frame rate": (
+        lambda tmp: lambda: load_beat2_motion(npz(tmp, mocap_frame_rate=np.array(60))),
+        r"mocap_frame_rate is 60 fps, expected 30; set data.resample_motion=true",
+    ),
+    "audio and motion lengths differ": (
+        _mismatched_audio,
+        r"audio lasts 6.00 s but 1_a_0_1_1.npz has 3.00 s of motion \(tolerance 1 s",
+    ),
+    "speech file missing": (_missing_wav, r"audio file not found: .*1_a_0_1_1.wav"),
+    "rest joints missing a speaker": (
+        _missing_rest_joints,
+        r"no rest joints for speaker 2 \(2_b_0_1_1\) in table.npz",
+    ),
+    "WavLM extra or model missing": (
+        lambda tmp: lambda: PretrainedSpeechFeatures(tmp / "wavlm"),
+        r"pip install 'globaldiff\[wavlm\]'|no speech model at .*wavlm",
+    ),
+    "SMPL-X extra or model missing": (
+        lambda tmp: lambda: Skeleton.from_smplx_model(tmp / "smplx"),
+        r"pip install 'globaldiff\[smplx\]'|SMPL-X model not found at",
+    ),
+}
+
+
+def _strip(path: Path, key: str) -> Path:
+    with np.load(path) as data:
+        fields = {k: data[k] for k in data.files if k != key}
+    np.savez(path, **fields)
+    return path
+
+
+GENERATION_CASES = {
+    "speech shorter than 1 s": (
+        lambda tmp, g: lambda: g(speech(tmp / "s.wav", 0.5), 1),
+        r"s.wav is 0.50 s long; give at least 1 s of speech",
+    ),
+    "silent speech": (
+        lambda tmp, g: lambda: g(speech(tmp / "q.wav", 2.0, amplitude=0.0), 1),
+        r"q.wav is silent \(peak -\d+ dBFS, below -50\)",
+    ),
+    "unreadable speech": (
+        lambda tmp, g: lambda: g(_garbage(tmp / "j.wav"), 1),
+        r"cannot read audio file .*j.wav",
+    ),
+    "speech file not found": (
+        lambda tmp, g: lambda: g(tmp / "none.wav", 1),
+        r"audio file not found: .*none.wav",
+    ),
+    "unknown speaker": (
+        lambda tmp, g: lambda: g(speech(tmp / "a.wav", 1.0), 9),
+        r"unknown speaker 9: this model was trained on speakers \[1, 2, 3, 4\]",
+    ),
+    "no audio in folder": (lambda tmp, g: lambda: find_audio_files(tmp), "no audio files in"),
+    "two inputs with one name": (
+        lambda tmp, g: (
+            lambda: g.generate_files(
+                [
+                    speech(tmp / "x.wav", 1.0),
+                    speech((tmp / "d").mkdir() or tmp / "d" / "x.wav", 1.0),
+                ],
+                1,
+                tmp / "out",
+            )
+        ),
+        r"several audio files share the names \['x'\]",
+    ),
+    "generator checkpoint missing": (
+        lambda tmp, g: lambda: SpeechToMotion.from_checkpoint(tmp / "c.ckpt"),
+        "generator checkpoint not found",
+    ),
+    "not a generator checkpoint": (
+        lambda tmp, g: lambda: SpeechToMotion.from_checkpoint(_garbage(tmp / "c.ckpt")),
+        r"cannot load .*c.ckpt as a GlobalDiff generator",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(DATA_CASES))
+def test_data_input(case, tmp_path):
+    make, message = DATA_CASES[case]
+    call = make(tmp_path)
+    with pytest.raises((ValueError, FileNotFoundError, KeyError, ImportError)) as error:
+        call()
+    assert re.search(message, str(error.value)), str(error.value)
+
+
+@pytest.fixture(scope="module")
+def generator(generator_ckpt) -> SpeechToMotion:
+    return SpeechToMotion.from_checkpoint(generator_ckpt)
+
+
+@pytest.mark.parametrize("case", list(GENERATION_CASES))
+def test_generation_input(case, tmp_path, generator):
+    make, message = GENERATION_CASES[case]
+    call = make(tmp_path, generator)
+    with pytest.raises((ValueError, FileNotFoundError)) as error:
+        call()
+    assert re.search(message, str(error.value)), str(error.value)
+    assert not (tmp_path / "out").exists()  # nothing half-written
+
+
+def test_the_readme_table_lists_exactly_these_cases():
+    text = README.read_text()
+    section = text[text.index("## Bad input") :]
+    section = section[: section.index("\n## ", 4)]
+    rows = [line.split("|")[1].strip() for line in section.splitlines() if line.startswith("| ")]
+    listed = [r for r in rows if r not in ("input",)]
+    assert sorted(listed) == sorted([*DATA_CASES, *GENERATION_CASES])

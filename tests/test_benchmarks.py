@@ -1,0 +1,92 @@
+"""The angular and streaming benchmarks and the suite runner return their documented figures (tiny
+sizes; no timing asserted)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from .test_entry_points import _benchmark
+
+ANGULAR_PER_JOINTS = {
+    "joints", "bones", "full_l1_ms", "matrix_mb", "bone_directions_ms", "full_l1_value",
+    "frobenius_full_ms", "frobenius_gram_ms", "gram_speedup_over_full_l1",
+    "gram_speedup_over_full_l2", "gram_rel_error", "full_l2_float32_rel_error",
+    "sampled_pairs_per_frame", "sampled_l1_ms", "sampled_speedup_over_full_l1",
+    "sampled_rel_error", "ratio_to_reference", "quadratic_ratio",
+}  # fmt: skip
+ANGULAR_POSITIVE = ANGULAR_PER_JOINTS - {"gram_rel_error", "full_l2_float32_rel_error"}
+STREAMING_PER_DURATION = {
+    "audio_seconds", "wall_seconds", "rtf", "seconds_per_audio_minute", "peak_rss_growth_mb",
+}  # fmt: skip
+
+
+def _positive(value: object) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value) and value > 0
+
+
+def _check_angular(result: dict, joints: list[int]) -> None:
+    assert set(result["per_joints"]) == {str(j) for j in joints}
+    for figures in result["per_joints"].values():
+        assert set(figures) >= ANGULAR_PER_JOINTS
+        assert all(_positive(figures[key]) for key in ANGULAR_POSITIVE), figures
+        # exact up to float32 rounding; the sampled estimate is near the full value
+        assert figures["gram_rel_error"] < 1e-3 and figures["sampled_rel_error"] < 0.5
+        assert isinstance(figures["gram_faster"], bool)
+    step = result["training_step"]
+    assert _positive(step["step_ms"]) and _positive(step["angular_55_ms"])
+    assert isinstance(step["angular_dominates"], bool)
+
+
+def test_angular_benchmark_runs(capsys):
+    module = _benchmark("angular")
+    args = ["--joints", "8", "16", "--batch", "1", "--frames", "60", "--repeats", "1"]
+    result = module.main([*args, "--step-steps", "1"])
+    _check_angular(result, [8, 16])
+    assert result["reference_joints"] == 8
+    assert result["per_joints"]["8"]["ratio_to_reference"] == 1
+    assert "exact Frobenius variant via 3x3 Grams" in capsys.readouterr().out
+
+
+def test_gram_form_equals_the_full_frobenius_distance():
+    import torch
+
+    module = _benchmark("angular")
+    gen = torch.Generator().manual_seed(0)
+    a, b = (torch.nn.functional.normalize(torch.randn(2, 3, 7, 3, generator=gen), dim=-1).double()
+            for _ in range(2))  # fmt: skip
+    torch.testing.assert_close(module.gram_l2(a, b), module.full_l2(a, b))
+
+
+def test_streaming_benchmark_runs(capsys):
+    module = _benchmark("streaming")
+    result = module.main(
+        ["--model", "small", "--durations", "1", "3", "--steps", "1", "--precision", "32"]
+    )
+    runs = result["precisions"]["32"]["durations"]
+    assert set(runs) == {"1s", "3s"}
+    for figures in runs.values():
+        assert set(figures) >= STREAMING_PER_DURATION
+        positive = STREAMING_PER_DURATION - {"peak_rss_growth_mb"}  # may be 0 when nothing grows
+        assert all(_positive(figures[key]) for key in positive), figures
+        assert figures["peak_rss_growth_mb"] >= 0
+    assert runs["3s"]["audio_seconds"] == 3
+    linearity = result["precisions"]["32"]["linearity"]
+    assert _positive(linearity["rtf_ratio"]) and math.isfinite(linearity["memory_diff_mb"])
+    assert result["goal"]["met"] is None  # the goal is judged at paper size only
+    assert "goal: streaming" in capsys.readouterr().out
+
+
+def test_run_all_writes_machine_and_figures(tmp_path, capsys):
+    run_all = _benchmark("run_all")
+    path = tmp_path / "r.json"
+    run_all.main(["--quick", "--only", "angular", "--json", str(path)])
+    assert path.is_file()
+    saved = json.loads(path.read_text())
+    machine = saved["machine"]
+    assert {"processor", "cpu_count", "torch", "torch_threads"} <= set(machine)
+    assert machine["cpu_count"] >= 1 and machine["torch_threads"] >= 1
+    assert list(saved["benchmarks"]) == ["angular"]
+    _check_angular(saved["benchmarks"]["angular"], [55, 110, 220])
+    assert saved["summary"] and all(row["benchmark"] == "angular" for row in saved["summary"])
+    assert "GlobalDiff benchmarks" in capsys.readouterr().out
