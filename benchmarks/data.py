@@ -7,10 +7,9 @@
    JIT warm-up is excluded.
 2. DataLoader: training windows per second (60 frames, mirror augmentation on) for each
    ``--workers`` setting.
-3. Training-step consumption: windows per second that one optimiser step of a stand-in
-   network consumes (two transformer blocks of width 256 over the 60 frames of motion + audio,
-   forward, backward, Adam). It stands in until the generator exists; the goal is a loader at
-   least 10x faster than the step.
+3. Training-step consumption: windows per second that one real GlobalDiff training step
+   consumes (the small generator with every constraint, forward, backward and AdamW, from
+   ``benchmarks/training.py``). The goal is a loader at least 10x faster than the step.
 """
 
 from __future__ import annotations
@@ -43,30 +42,17 @@ def _loader_rate(data: Beat2DataModule, batches: int) -> float:
     return seen / (time.perf_counter() - start)
 
 
-def _step_rate(batch_size: int, audio_dim: int, steps: int) -> float:
-    torch.manual_seed(0)
-    width = 256
-    net = torch.nn.Sequential(
-        torch.nn.Linear(333 + audio_dim, width),
-        torch.nn.TransformerEncoder(
-            torch.nn.TransformerEncoderLayer(width, 4, 4 * width, batch_first=True, dropout=0.0), 2
-        ),
-        torch.nn.Linear(width, 333),
+def _step_rate(batch_size: int, steps: int) -> float:
+    """Windows per second of the real small-generator training step (all constraints)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "globaldiff_bench_training", Path(__file__).with_name("training.py")
     )
-    optimiser = torch.optim.Adam(net.parameters(), 1e-4)
-    x = torch.randn(batch_size, 60, 333 + audio_dim)
-    y = torch.randn(batch_size, 60, 333)
-
-    def step():
-        optimiser.zero_grad()
-        torch.nn.functional.mse_loss(net(x), y).backward()
-        optimiser.step()
-
-    step()
-    start = time.perf_counter()
-    for _ in range(steps):
-        step()
-    return batch_size * steps / (time.perf_counter() - start)
+    training = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(training)
+    milliseconds = training.training_step_ms("small", True, batch_size, steps)
+    return batch_size / (milliseconds / 1000.0)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -107,7 +93,7 @@ def main(argv: list[str] | None = None) -> dict:
         for workers in args.workers:
             data.num_workers = workers
             loader[workers] = _loader_rate(data, args.batches)
-        step = _step_rate(args.batch_size, data.audio_dim, args.steps)
+        step = _step_rate(args.batch_size, args.steps)
 
     result = {
         "corpus_minutes": minutes,
@@ -130,7 +116,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(
             f"  loader, {workers} workers              {rate:8.0f} windows/s  ({rate / step:.0f}x the step)"
         )
-    print(f"  stand-in training step          {step:8.0f} windows/s  (batch {args.batch_size})")
+    print(f"  training step (small, all terms) {step:7.0f} windows/s  (batch {args.batch_size})")
     best = max(result["loader_over_step"].values())
     print(
         f"goal: loader >= 10x the training step: {best:.0f}x, {'met' if best >= 10 else 'NOT met'}"
