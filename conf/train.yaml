@@ -6,7 +6,10 @@
 #   globaldiff-train task=generator model=paper representation=local loss.latent=0
 #   globaldiff-train -m '+ablation=glob(*)'         the paper's five ablation rows
 #   globaldiff-train experiment=paper_all_speakers  the paper's setting (4 GPUs)
+# _self_ comes first so that experiment, debug, ablation and hparams_search configs, applied after
+# it, override the values below (as in lightning-hydra-template).
 defaults:
+  - _self_
   - paths: default
   - data: synthetic
   - audio: librosa
@@ -20,7 +23,6 @@ defaults:
   - optional experiment: null
   - optional debug: null
   - optional hparams_search: null
-  - _self_
 
 seed: 0
 # The pretrained MotionVAEModule for L_m (loss.latent > 0): a checkpoint path, or "auto" to build
@@ -41,7 +43,7 @@ pretrain:
   evaluator:
     max_epochs: 8
     max_steps: -1
-# The metric train() returns to a sweeper (Optuna minimises it).
+# The metric main() returns to a sweeper (Optuna minimises it): set by hparams_search configs.
 optimized_metric: null
 # Where this run writes: Hydra's output directory (hydra.run.dir / the sweep subdir).
 run_dir: ${hydra:runtime.output_dir}

@@ -133,3 +133,17 @@ def test_single_ddp_sim_run_leaves_one_run_directory(tmp_path):
     )  # fmt: skip
     assert [p.name for p in (tmp_path / "outputs").iterdir()] == ["one"]
     assert len(list((run_dir / "coverage").glob("rank*.json"))) == 2
+
+
+def test_optuna_sweep_runs_trials_on_the_returned_metric(tmp_path):
+    sweep = tmp_path / "optuna"
+    done = run_train(
+        ["-m", "hparams_search=optuna", "hydra.sweeper.n_trials=2",
+         "hydra.sweeper.sampler.n_startup_trials=2", "task=generator", "loss.latent=0",
+         "callbacks=evaluation", "callbacks.evaluation.every_n_epochs=1",
+         f"hydra.sweep.dir={sweep}", "print_config=false", *FAST],
+        tmp_path,
+    )  # fmt: skip
+    assert "Best value:" in done.stdout + done.stderr
+    best = (sweep / "optimization_results.yaml").read_text()
+    assert "best_params" in best and "best_value" in best

@@ -74,7 +74,11 @@ def test_experiments_and_debug_configs_set_what_they_say(tmp_path):
     )
     assert paper.data.speakers == "all" and paper.data.batch_size == 32
     assert list(compose_config(tmp_path, ["experiment=paper_speaker2"]).data.speakers) == [2]
-    assert compose_config(tmp_path, ["debug=fast_dev_run"]).trainer.fast_dev_run is True
+    assert paper.pretrain.vae.max_epochs == 100  # experiments override the primary config
+    debug = compose_config(Path("/tmp/unused"), ["debug=fast_dev_run"])
+    assert debug.trainer.fast_dev_run is True and debug.print_config is False and not debug.logger
+    optuna = compose_config(tmp_path, ["hparams_search=optuna"])
+    assert optuna.optimized_metric == "val/fgd"
     assert compose_config(tmp_path, ["debug=overfit"]).trainer.overfit_batches == 4
     main_job = compose_config(tmp_path, [])
     assert main_job.task.name == "quickstart" and main_job.task.evaluate_splits == ["val", "test"]
