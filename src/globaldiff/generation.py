@@ -197,8 +197,7 @@ class SpeechToMotion:
         progress: bool = False,
     ) -> GeneratedMotion:
         """Generate motion for one speech file."""
-        from .representation import MotionRepresentation
-        from .visualization import motion_positions
+        from .kinematics import Skeleton
 
         speaker = self.check_speaker(speaker)
         waveform = self.load_speech(audio_path)
@@ -220,17 +219,13 @@ class SpeechToMotion:
             if "expressions" in out
             else np.zeros((num_frames, 100), dtype=np.float32)
         )
+        # The speaker's own body when the checkpoint has it, else the neutral one.
         rest = self.module.speaker_rest_joints.get(speaker)
-        frames_t = out["motion"][0].float().cpu()
-        representation: MotionRepresentation = self.module.representation
-        if rest is None:
-            positions = motion_positions(poses, trans)
-        else:
-            from .kinematics import Skeleton
-
-            with torch.no_grad():
-                skeleton = Skeleton.smplx(torch.from_numpy(np.asarray(rest)))
-                positions = representation.positions(frames_t, skeleton).numpy()
+        skeleton = Skeleton.smplx(None if rest is None else torch.from_numpy(np.asarray(rest)))
+        with torch.no_grad():
+            positions = self.module.representation.positions(
+                out["motion"][0].float().cpu(), skeleton
+            ).numpy()
         return GeneratedMotion(
             poses=poses, trans=trans, expressions=expressions, positions=positions, fps=self.fps,
             speaker=speaker, audio_path=Path(audio_path), duration_s=duration, betas=betas,

@@ -48,14 +48,14 @@ def wandb_logger(save_dir: str, mode: str = "auto", **kwargs: Any):
     resolved = wandb_mode(mode)
     root = Path(save_dir)
     root.mkdir(parents=True, exist_ok=True)
+    # WandbLogger's save_dir wins over WANDB_DIR anyway; the other folders keep a user's setting.
+    os.environ["WANDB_DIR"] = str(root.resolve())
     for key, sub in (
-        ("WANDB_DIR", ""),
         ("WANDB_CACHE_DIR", "wandb/.cache"),
         ("WANDB_CONFIG_DIR", "wandb/.config"),
         ("WANDB_DATA_DIR", "wandb/.data"),
     ):
-        if key not in os.environ or key == "WANDB_DIR":
-            os.environ[key] = str((root / sub).resolve())
+        os.environ.setdefault(key, str((root / sub).resolve()))
     if resolved == "offline":
         log.info("wandb is offline (no API key): runs are written to %s/wandb", root)
     return WandbLogger(save_dir=str(root), offline=resolved == "offline", mode=resolved, **kwargs)

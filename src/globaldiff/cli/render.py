@@ -66,10 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         console.print("[red]error:[/red] give --out clip.mp4, --gif clip.gif or both")
         return 2
     try:
-        import soundfile
-
-        from ..data.audio import SAMPLE_RATE, load_audio
-        from ..visualization import render_video
+        from ..visualization import render_video, write_speech_segment
 
         motions = load_labelled_motions(args.motions, args.labels, args.rest_joints, args.speaker)
         stop = None if args.frames is None else args.start + args.frames
@@ -80,11 +77,7 @@ def main(argv: list[str] | None = None) -> int:
             audio = args.audio
             if audio is not None and (args.start or stop is not None):
                 # The speech of the rendered frames only, so sound and picture stay in sync.
-                wave = load_audio(audio)
-                first = args.start * SAMPLE_RATE // 30
-                last = None if stop is None else stop * SAMPLE_RATE // 30
-                audio = Path(scratch) / "speech.wav"
-                soundfile.write(audio, wave[first:last], SAMPLE_RATE)
+                audio = write_speech_segment(audio, Path(scratch) / "speech.wav", args.start, stop)
             written = render_video(
                 args.out, motions, audio_path=audio, gif_path=args.gif,
                 panel_size=args.panel_size, progress=True,

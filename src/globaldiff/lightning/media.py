@@ -38,11 +38,8 @@ def render_comparison(
 
     Returns the written paths (``video``, ``figure``) and the matplotlib figure.
     """
-    import soundfile
-
-    from ..data.audio import SAMPLE_RATE, load_audio
     from ..kinematics import Skeleton
-    from ..visualization import plot_fingertip_trajectories, render_video
+    from ..visualization import plot_fingertip_trajectories, render_video, write_speech_segment
 
     out_path = Path(out_path)
     frames = min(len(recording["motion"]), max(1, round(seconds * fps)))
@@ -59,9 +56,9 @@ def render_comparison(
     generated = representation.positions(out["motion"][0].float().cpu(), skeleton)
     motions = {"ground truth": truth.numpy(), "generated": generated.numpy()}
     with tempfile.TemporaryDirectory() as scratch:
-        speech = Path(scratch) / "speech.wav"
-        waveform = load_audio(recording["wav"])[: frames * SAMPLE_RATE // fps]
-        soundfile.write(speech, waveform, SAMPLE_RATE)
+        speech = write_speech_segment(
+            recording["wav"], Path(scratch) / "speech.wav", 0, frames, fps
+        )
         paths = render_video(out_path, motions, fps, audio_path=speech)
     figure_path = out_path.with_name(f"{out_path.stem}-fingertip.png")
     figure = plot_fingertip_trajectories(motions, figure_path, frames=frames)

@@ -9,6 +9,7 @@ from .render import (
     motion_positions,
     render_video,
     write_gif,
+    write_speech_segment,
     write_video,
 )
 from .trajectory import RIGHT_MIDDLE_FINGERTIP, mean_acceleration, plot_fingertip_trajectories
@@ -22,5 +23,6 @@ __all__ = [
     "plot_fingertip_trajectories",
     "render_video",
     "write_gif",
+    "write_speech_segment",
     "write_video",
 ]

@@ -27,6 +27,7 @@ __all__ = [
     "motion_positions",
     "render_video",
     "write_gif",
+    "write_speech_segment",
     "write_video",
 ]
 
@@ -204,6 +205,26 @@ def write_video(
         finally:
             writer.close()
     return Path(path)
+
+
+def write_speech_segment(
+    audio_path: str | Path,
+    out_path: str | Path,
+    start_frame: int = 0,
+    stop_frame: int | None = None,
+    fps: float = 30.0,
+) -> Path:
+    """The speech under motion frames ``[start_frame, stop_frame)`` as a 16 kHz wav, so that a
+    video of those frames stays in sync with its sound."""
+    import soundfile
+
+    from ..data.audio import SAMPLE_RATE, load_audio
+
+    first = round(start_frame * SAMPLE_RATE / fps)
+    last = None if stop_frame is None else round(stop_frame * SAMPLE_RATE / fps)
+    with atomic_output(out_path) as tmp:
+        soundfile.write(tmp, load_audio(audio_path)[first:last], SAMPLE_RATE)
+    return Path(out_path)
 
 
 def write_gif(
