@@ -3,8 +3,9 @@
     python benchmarks/evaluation.py [--model small] [--steps 5] [--json F]
 
 Times one evaluation of the whole validation split (streaming generation with 5 midpoint steps,
-FGD features, BeatAlign with librosa onsets, diversity, face errors, baselines) and one training
-epoch of the same small generator at the default batch size, and reports the FGD state's memory.
+FGD features, BeatAlign with librosa onsets, diversity, jitter, face errors, baselines), the 95%
+intervals over 10 s blocks on top of it, and one training epoch of the same small generator at the
+default batch size, and reports the FGD state's memory.
 The evaluation callback runs every 5 epochs by default, so its cost per epoch is a fifth of it.
 Weights are random: costs do not depend on training.
 """
@@ -21,8 +22,9 @@ import lightning as L
 import torch
 
 from globaldiff.data.datamodule import Beat2DataModule
+from globaldiff.evaluation import MetricSettings, training_mean_speed
 from globaldiff.lightning import GlobalDiffModule
-from globaldiff.lightning.evaluation import _make_evaluation, _mean_pose, evaluate_recordings
+from globaldiff.lightning.evaluation import evaluate_recordings, mean_pose_frame
 from globaldiff.lightning.evaluator_module import EvaluatorModule
 from globaldiff.losses import ConstraintLosses
 from globaldiff.models import FaceTransformer, TwoStreamFlowNet
@@ -43,12 +45,17 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--minutes", type=float, default=6.0, help="synthetic corpus size (the default data)"
     )
+    parser.add_argument(
+        "--eval-minutes", type=float, default=4.0, help="val/test size (the default data)"
+    )
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
 
     with tempfile.TemporaryDirectory() as tmp:
         data = Beat2DataModule(
-            cache_dir=Path(tmp) / "cache", synthetic={"minutes": args.minutes}, progress=False
+            cache_dir=Path(tmp) / "cache",
+            synthetic={"minutes": args.minutes, "eval_minutes": args.eval_minutes},
+            progress=False,
         )
         data.prepare_data()
         data.setup()
@@ -61,24 +68,28 @@ def main(argv: list[str] | None = None) -> dict:
         evaluator = EvaluatorModule(MotionAutoencoder()).eval()
         recordings = data.recordings("val")
         seconds = sum(len(r["motion"]) for r in recordings) / 30
-        evaluation = _make_evaluation(generator, evaluator, None)
+        settings = MetricSettings()
+        speed = training_mean_speed(data.recordings("train"), generator.representation)
+        mean_pose = mean_pose_frame(generator.motion_norm.mean)
+        evaluation = settings.build(evaluator, speed)
         evaluate_recordings(
-            generator, recordings[:1], evaluation, [0], _mean_pose(generator), steps=1
+            generator, recordings[:1], evaluation, [0], mean_pose, steps=1
         )  # warm-up (librosa JIT)
-        evaluation = _make_evaluation(generator, evaluator, None)
+        evaluation = settings.build(evaluator, speed)
         start = time.perf_counter()
         evaluate_recordings(
-            generator,
-            recordings,
-            evaluation,
-            list(range(len(recordings))),
-            _mean_pose(generator),
+            generator, recordings, evaluation, list(range(len(recordings))), mean_pose,
             steps=args.steps,
-        )
-        results = evaluation.compute()
+        )  # fmt: skip
+        results = evaluation.compute(intervals=False)
         eval_seconds = time.perf_counter() - start
+        start = time.perf_counter()
+        evaluation.compute(intervals=True)
+        interval_seconds = time.perf_counter() - start
         fgd_bytes = sum(
             t.numel() * t.element_size()
+            if hasattr(t, "numel")
+            else sum(x.numel() * x.element_size() for x in t)
             for t in evaluation.sources["model"].fgd.metric_state.values()
         )
 
@@ -108,6 +119,7 @@ def main(argv: list[str] | None = None) -> dict:
         "val_sequences": len(recordings),
         "val_seconds": seconds,
         "evaluation_seconds": eval_seconds,
+        "interval_seconds": interval_seconds,
         "training_epoch_seconds": timer["epoch"],
         "fgd_state_bytes_per_metric": fgd_bytes,
         "num_frames": results["num_frames"],
@@ -121,12 +133,13 @@ def main(argv: list[str] | None = None) -> dict:
     print(
         f"  one evaluation                   {eval_seconds:8.2f} s (model + 3 baselines, all metrics)"
     )
+    print(f"  95% intervals on top             {interval_seconds:8.2f} s (every metric and source)")
     print(f"  one training epoch (batch 32)    {timer['epoch']:8.2f} s")
     print(
         f"  per epoch with every_n_epochs=5  {eval_seconds / 5:8.2f} s ({100 * eval_seconds / 5 / timer['epoch']:.0f}% of an epoch)"
     )
     print(
-        f"  FGD state                        {fgd_bytes / 1024:8.1f} KiB per FGD metric (constant in the data size)"
+        f"  FGD state                        {fgd_bytes / 1024:8.1f} KiB per FGD metric (grows with the rows, for the interval)"
     )
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2))

@@ -89,7 +89,7 @@ def benchmark_args(name: str, quick: bool, device: str) -> list[str]:
         sizes = ["--model", "small", "--durations", "10", "60"] if quick else []
         return [*sizes, "--precision", *precisions, "--device", device]
     if name == "evaluation":
-        return ["--minutes", "3", "--steps", "1"] if quick else []
+        return ["--minutes", "3", "--eval-minutes", "1", "--steps", "1"] if quick else []
     raise ValueError(f"unknown benchmark {name!r}")
 
 
@@ -285,6 +285,7 @@ def _evaluation(f: dict) -> list[Row]:
             "",
             None,
         ),
+        ("95% intervals of every metric", _num(f.get("interval_seconds"), ".2f", " s"), "", None),
         ("training epoch", _num(f["training_epoch_seconds"], ".2f", " s"), "", None),
         ("evaluation per epoch (every 5)", f"{100 * share:.0f}% of an epoch", "", None),
     ]

@@ -1,22 +1,32 @@
-# globaldiff-eval ckpt_path=<generator ckpt> evaluator_ckpt_path=<evaluator ckpt> split=val|test
+# globaldiff-eval: score motion on whole recordings of a split, with the metrics group's protocol.
+#   globaldiff-eval ckpt_path=<generator ckpt> split=val|test        generate and score a generator
+#   globaldiff-eval pred_dir=<folder of BEAT2 npz> split=test         score any method's motion files
+#       [data=beat2_speaker2 data.root=<corpus>] [evaluator_ckpt_path=PATH|auto|null]
 defaults:
   - paths: default
   - data: synthetic
   - audio: librosa
+  # The evaluator's architecture and pretraining, for evaluator_ckpt_path=auto (the same keys as
+  # globaldiff-train, so both find the same cached evaluator).
+  - model: small
+  - pretrain: default
+  - metrics: default
   - trainer: cpu
   - _self_
 
-ckpt_path: ???
-evaluator_ckpt_path: ???
+# What to score: a generator checkpoint, or a folder of motion files (one of the two).
+ckpt_path: null
+pred_dir: null
+# The FGD evaluator: a checkpoint, auto (the cached evaluator of this corpus, built if missing;
+# the default in both modes), or null (FGD is null, every other metric is still computed).
+evaluator_ckpt_path: auto
 split: val
 seed: 0
-# Solver steps (null: the checkpoint's own, 5 midpoint by default) and sampling precision.
+# Generator mode: solver steps (null: the checkpoint's own, 5 midpoint by default) and precision.
 steps: null
 precision: "32"
-# BEAT2's per-joint mean speed for BeatAlign (mean_vel_smplxflame_30.npy); null: unnormalised.
-mean_speed_path: null
-# A local SMPL-X model folder: face MSE/LVD on mesh vertices (the [smplx] extra); null: on coefficients.
-face_model_path: null
+# Files mode: a prediction must cover at least this share of its recording's frames.
+min_coverage: 0.9
 max_sequences: null
 run_dir: ${hydra:runtime.output_dir}
 print_config: false

@@ -16,6 +16,8 @@ defaults:
   - representation: global
   - model: small
   - loss: default
+  - metrics: default
+  - pretrain: default
   - task: quickstart
   - trainer: cpu
   - logger: csv
@@ -33,16 +35,6 @@ evaluator_ckpt_path: auto
 # Resume training from a checkpoint: a path, or "last" for this run directory's last.ckpt (a run
 # with no last.ckpt yet starts fresh, so a requeued SLURM job can always pass ckpt_path=last).
 ckpt_path: null
-# How the shared "auto" VAE and evaluator are trained (trainer settings) and where they live.
-pretrain:
-  dir: ${paths.cache_dir}/pretrained
-  seed: 0
-  vae:
-    max_epochs: 12
-    max_steps: -1
-  evaluator:
-    max_epochs: 8
-    max_steps: -1
 # The metric main() returns to a sweeper (Optuna minimises it): set by hparams_search configs.
 optimized_metric: null
 # Where this run writes: Hydra's output directory (hydra.run.dir / the sweep subdir).

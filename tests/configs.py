@@ -19,6 +19,8 @@ FAST = [
     "trainer.enable_progress_bar=false",
     "pretrain.vae.max_steps=4",
     "pretrain.evaluator.max_steps=4",
+    # Val and test of 1 minute (one recording per speaker) instead of 4: tests check mechanics.
+    "data.synthetic.eval_minutes=1.0",
 ]
 
 

@@ -206,6 +206,108 @@ GENERATION_CASES = {
 }
 
 
+def _prediction_dir(tmp: Path, frames: int = 90, ids=("1_a_0_1_1",), **fields) -> Path:
+    """A folder of motion files named after the recordings ``ids``."""
+    folder = tmp / "pred"
+    folder.mkdir(exist_ok=True)
+    for recording_id in ids:
+        arrays = {"poses": np.zeros((frames, 165), np.float32), **fields}
+        np.savez(folder / f"{recording_id}.npz", **arrays)
+    return folder
+
+
+def _score(tmp: Path, recordings: list[dict]):
+    from types import SimpleNamespace
+
+    from globaldiff.evaluation import score_motion_files
+
+    return lambda: score_motion_files(
+        tmp / "pred", recordings, MotionRepresentation(), SimpleNamespace(fps=30.0, sources={})
+    )
+
+
+def _recordings(ids=("1_a_0_1_1",), frames: int = 90) -> list[dict]:
+    import torch
+
+    return [{"id": i, "motion": torch.zeros(frames, 333)} for i in ids]
+
+
+def _eval_request(**keys):
+    from omegaconf import OmegaConf
+
+    from globaldiff.cli.eval import _check_request
+
+    cfg = OmegaConf.create({"ckpt_path": None, "pred_dir": None, "split": "val", **keys})
+    return lambda: _check_request(cfg)
+
+
+def _generate_request(tmp: Path):
+    from omegaconf import OmegaConf
+
+    from globaldiff.cli.generate import _check_required
+
+    cfg = OmegaConf.create({"ckpt_path": str(tmp / "c.ckpt"), "speech_path": "???", "speaker": 2})
+    return lambda: _check_required(cfg)
+
+
+def _mean_speeds(tmp: Path):
+    from types import SimpleNamespace
+
+    from globaldiff.evaluation import resolve_mean_speed
+
+    root = corpus(tmp)
+    return lambda: resolve_mean_speed("auto", SimpleNamespace(root=root, rest_joints_path=None))
+
+
+EVALUATION_CASES = {
+    "nothing to evaluate": (
+        lambda tmp: _eval_request(),
+        r"give ckpt_path= or pred_dir= \(what to score\), e\.g\. globaldiff-eval ckpt_path=",
+    ),
+    "generation without speech": (
+        _generate_request,
+        r"missing audio= \(a speech file or folder\), e\.g\. globaldiff-generate ",
+    ),
+    "prediction folder missing": (
+        lambda tmp: lambda: _score(tmp, _recordings())(),
+        r"prediction folder not found: .*pred \(pred_dir=\)",
+    ),
+    "prediction missing for a recording": (
+        lambda tmp: (_prediction_dir(tmp), _score(tmp, _recordings(("1_a_0_1_1", "2_b_0_1_1"))))[1],
+        r"no prediction for 1 of 2 recordings \['2_b_0_1_1'\] \(expected <id>\.npz, res_<id>\.npz",
+    ),
+    "prediction too short": (
+        lambda tmp: (_prediction_dir(tmp, frames=60), _score(tmp, _recordings()))[1],
+        r"predictions cover less than 90% of their recordings \(share of frames\): "
+        r"\{'1_a_0_1_1': 0\.667\}",
+    ),
+    "prediction shape": (
+        lambda tmp: (_prediction_dir(tmp, trans=np.zeros((90, 2))), _score(tmp, _recordings()))[1],
+        r"1_a_0_1_1\.npz: 'trans' must have shape \(90, 3\), got \(90, 2\)",
+    ),
+    "BEAT2 mean speeds missing": (
+        _mean_speeds,
+        r"BEAT2's per-joint mean speeds \(mean_vel_smplxflame_30\.npy, from PantoMatrix "
+        r"emage_evaltools\) not found in .*: set metrics\.mean_speed=",
+    ),
+    "unknown metrics protocol": (
+        lambda tmp: (
+            lambda: __import__("globaldiff.evaluation").evaluation.MetricSettings(protocol="emage")
+        ),
+        r"unknown metrics protocol 'emage': choose one of \['beat2', 'strict'\]",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(EVALUATION_CASES))
+def test_evaluation_input(case, tmp_path):
+    make, message = EVALUATION_CASES[case]
+    call = make(tmp_path)
+    with pytest.raises((ValueError, FileNotFoundError)) as error:
+        call()
+    assert re.search(message, str(error.value)), str(error.value)
+
+
 @pytest.mark.parametrize("case", list(DATA_CASES))
 def test_data_input(case, tmp_path):
     make, message = DATA_CASES[case]
@@ -236,4 +338,4 @@ def test_the_readme_table_lists_exactly_these_cases():
     section = section[: section.index("\n## ", 4)]
     rows = [line.split("|")[1].strip() for line in section.splitlines() if line.startswith("| ")]
     listed = [r for r in rows if r not in ("input",)]
-    assert sorted(listed) == sorted([*DATA_CASES, *GENERATION_CASES])
+    assert sorted(listed) == sorted([*DATA_CASES, *GENERATION_CASES, *EVALUATION_CASES])

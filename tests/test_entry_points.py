@@ -83,6 +83,37 @@ def test_training_benchmark_runs(capsys):
 
 def test_evaluation_benchmark_runs(capsys):
     module = _benchmark("evaluation")
-    result = module.main(["--minutes", "3", "--steps", "1"])
+    result = module.main(["--minutes", "3", "--eval-minutes", "1", "--steps", "1"])
+    assert result["interval_seconds"] > 0
     assert result["evaluation_seconds"] > 0 and result["fgd_state_bytes_per_metric"] > 0
     assert "FGD state" in capsys.readouterr().out
+
+
+def _one_line_error(args: list[str], tmp_path) -> str:
+    done = subprocess.run(
+        [sys.executable, "-m", *args, f"hydra.run.dir={tmp_path / 'run'}"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stdout[-2000:] + done.stderr[-2000:]
+    errors = [line for line in (done.stdout + done.stderr).splitlines() if "ERROR" in line]
+    assert len(errors) == 1, done.stdout + done.stderr
+    assert "Traceback" not in done.stderr
+    return errors[0]
+
+
+def test_eval_without_arguments_names_the_missing_key(tmp_path):
+    line = _one_line_error(["globaldiff.cli.eval"], tmp_path)
+    assert "give ckpt_path= or pred_dir=" in line and "globaldiff-eval ckpt_path=" in line
+
+
+def test_generate_without_speech_names_the_missing_key(tmp_path):
+    line = _one_line_error(["globaldiff.cli.generate", "ckpt_path=x.ckpt", "speaker=2"], tmp_path)
+    assert "missing audio=" in line and "globaldiff-generate ckpt_path=" in line
+
+
+def test_interval_calibration_benchmark_runs(capsys):
+    module = _benchmark("intervals")
+    result = module.main(["--sets", "3", "--blocks", "6", "--fgd-sets", "2"])
+    assert set(result["ratio"][6]) == {"jackknife", "bca", "percentile"}
+    assert "jackknife" in result["fgd"][24]
+    assert "coverage of the target" in capsys.readouterr().out

@@ -19,12 +19,20 @@ EVAL_KEYS = {
     "fgd",
     "beat_align",
     "diversity",
+    "jitter",
+    "fingertip_jitter",
     "face_mse",
     "face_lvd",
     "gt_beat_align",
     "gt_diversity",
+    "gt_jitter",
+    "gt_fingertip_jitter",
     "num_sequences",
     "num_frames",
+    "fgd_rows",
+    "protocol",
+    "interval",
+    "mean_speed",
 }
 
 
@@ -52,6 +60,7 @@ def _eval_config(tmp_path, checkpoints, extra=()):
         f"evaluator_ckpt_path={checkpoints['evaluator']}",
         "steps=2",
         "trainer.enable_progress_bar=false",
+        "data.synthetic.eval_minutes=1.0",  # the corpus of FAST
         *extra,
     ]
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
@@ -81,6 +90,83 @@ def test_evaluate_writes_every_metric(tmp_path, checkpoints, capsys):
         written["gt_fgd"] < written["mean_pose_fgd"]
     )  # ground truth is closer to itself than a still pose
     assert "mean pose" in capsys.readouterr().out
+    # Every metric of every source carries its 95% interval over 10 s blocks.
+    for key in ("fgd", "beat_align", "diversity", "jitter", "gt_jitter", "face_mse"):
+        lo, hi = written[f"{key}_ci"]
+        assert lo <= written[key] <= hi, key
+    assert written["protocol"] == "beat2" and written["mean_speed"] == "training split"
+    # One FGD row per 16 frames of each sequence (each drops its last T % 16 frames).
+    rows, frames, sequences = written["fgd_rows"], written["num_frames"], written["num_sequences"]
+    assert frames // 16 - sequences <= rows <= frames // 16
+    assert written["interval"]["blocks"] >= written["num_sequences"]
+
+
+def _write_predictions(folder: Path, recordings, names: str = "{}", noise: float = 0.0):
+    """The split's true motion as BEAT2 npz files (optionally with rotation noise)."""
+    import numpy as np
+    import torch
+
+    from globaldiff.representation import MotionRepresentation
+
+    folder.mkdir(parents=True, exist_ok=True)
+    gen = torch.Generator().manual_seed(0)
+    for recording in recordings:
+        poses, trans = MotionRepresentation("global").to_axis_angle(recording["motion"].double())
+        poses = poses + noise * torch.randn(poses.shape, generator=gen, dtype=poses.dtype)
+        np.savez(
+            folder / (names.format(recording["id"]) + ".npz"), poses=poses.numpy().astype(
+                np.float32), trans=trans.numpy(), expressions=recording["expressions"].numpy(),
+            mocap_frame_rate=np.array(30),
+        )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def val_recordings(checkpoints):
+    from hydra.utils import instantiate
+
+    cfg = compose_config(checkpoints["root"] / "data", [*FAST])
+    data = instantiate(cfg.data, representation="global", audio=instantiate(cfg.audio))
+    data.setup("test")
+    return data.recordings("val")
+
+
+def test_motion_files_of_any_method_are_scored(tmp_path, checkpoints, val_recordings):
+    """pred_dir mode: the split's own motion scores like its ground truth; noise scores worse;
+    the official script's res_ prefix and EMAGE's _output suffix are accepted."""
+    from globaldiff.cli.eval import evaluate
+
+    _write_predictions(tmp_path / "same", val_recordings, names="res_{}")
+    _write_predictions(tmp_path / "noisy", val_recordings, names="{}_output", noise=0.05)
+    scored = {}
+    for name in ("same", "noisy"):
+        cfg = _eval_config(tmp_path / name, checkpoints)
+        cfg.ckpt_path, cfg.pred_dir = None, str(tmp_path / name)
+        scored[name] = evaluate(cfg)
+        assert (tmp_path / name / "run" / "metrics.json").is_file()
+    same, noisy = scored["same"], scored["noisy"]
+    assert same["num_sequences"] == len(val_recordings)
+    assert same["frames_scored"] == {r["id"]: len(r["motion"]) for r in val_recordings}
+    assert same["beat_align"] == pytest.approx(same["gt_beat_align"], abs=1e-6)
+    assert same["diversity"] == pytest.approx(same["gt_diversity"], rel=1e-5)
+    assert same["fgd"] == pytest.approx(0.0, abs=1e-3)
+    assert noisy["fgd"] > same["fgd"] + 1e-3 and noisy["jitter"] > 2 * same["jitter"]
+    assert set(same) >= EVAL_KEYS - {"ckpt_path"}
+
+
+def test_motion_files_without_an_evaluator_still_get_every_other_metric(
+    tmp_path, checkpoints, val_recordings, caplog
+):
+    from globaldiff.cli.eval import evaluate
+
+    _write_predictions(tmp_path / "pred", val_recordings)
+    (tmp_path / "pred" / "notes.npz").write_bytes(b"")  # matches no recording: ignored, named
+    cfg = _eval_config(tmp_path, checkpoints, ["evaluator_ckpt_path=null"])
+    cfg.ckpt_path, cfg.pred_dir = None, str(tmp_path / "pred")
+    results = evaluate(cfg)
+    assert results["fgd"] is None and results["fgd_ci"] is None
+    assert results["ignored_files"] == ["notes.npz"]
+    assert 0 < results["beat_align"] <= 1 and results["diversity"] > 0
+    assert "FGD is null" in caplog.text and "notes.npz" in caplog.text
 
 
 def test_two_processes_give_the_same_numbers_as_one(tmp_path, checkpoints):
@@ -95,6 +181,7 @@ def test_two_processes_give_the_same_numbers_as_one(tmp_path, checkpoints):
         f"evaluator_ckpt_path={checkpoints['evaluator']}",
         "steps=2",
         "max_sequences=3",
+        "data.synthetic.eval_minutes=1.0",
         f"paths.cache_dir={checkpoints['root'].parent / 'shared-cache'}",
         "trainer.enable_progress_bar=false",
     ]
@@ -108,8 +195,14 @@ def test_two_processes_give_the_same_numbers_as_one(tmp_path, checkpoints):
         assert result.returncode == 0, result.stderr[-3000:]
         runs[name] = json.loads((out / "metrics.json").read_text())
     assert runs["one"]["num_sequences"] == runs["two"]["num_sequences"] == 3  # 2 + 1: uneven shards
-    for key, value in runs["one"].items():
-        assert runs["two"][key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
+    for key, value in runs["one"].items():  # every number, interval and setting
+        other = runs["two"][key]
+        if (isinstance(value, float | int) and not isinstance(value, bool)) or isinstance(
+            value, list
+        ):
+            assert other == pytest.approx(value, rel=1e-6, abs=1e-9), key
+        else:
+            assert other == value, key
 
 
 def test_callback_logs_metrics_and_selects_on_val_fgd(tmp_path, checkpoints):
@@ -165,3 +258,27 @@ def test_missing_evaluator_is_a_clear_error(tmp_path):
 
     with pytest.raises(FileNotFoundError, match="task=evaluator"):
         EvaluationCallback(evaluator_ckpt_path=str(tmp_path / "none.ckpt"))
+
+
+def test_files_mode_finds_the_same_cached_evaluator_as_training(tmp_path, val_recordings):
+    """``globaldiff-eval pred_dir=... evaluator_ckpt_path=auto`` (a real command line) builds or
+    finds the corpus's cached evaluator under the same key ``globaldiff-train`` uses."""
+    from globaldiff.pretrained import pretrained_checkpoint
+
+    _write_predictions(tmp_path / "pred", val_recordings)
+    cache = tmp_path / "cache"
+    common = ["pretrain.evaluator.max_steps=4", "data.synthetic.eval_minutes=1.0",
+              f"paths.cache_dir={cache}"]  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k not in ("LOCAL_RANK", "WORLD_SIZE")}
+    env["GLOBALDIFF_ROOT"] = str(tmp_path)
+    done = subprocess.run(
+        [sys.executable, "-m", "globaldiff.cli.eval", f"pred_dir={tmp_path / 'pred'}",
+         "evaluator_ckpt_path=auto", "split=val", f"hydra.run.dir={tmp_path / 'run'}", *common],
+        capture_output=True, text=True, env=env, timeout=600, cwd=tmp_path,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    written = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    train_cfg = compose_config(tmp_path / "train", [*common])
+    train_cfg.paths.cache_dir = str(cache)
+    assert written["evaluator"] == str(pretrained_checkpoint(train_cfg, "evaluator"))
+    assert written["fgd"] == pytest.approx(0.0, abs=1e-3) and written["fgd_rows"] > 0

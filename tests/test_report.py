@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from globaldiff.cli.report import main
 from globaldiff.report import (
@@ -15,8 +17,11 @@ from globaldiff.report import (
     aggregate,
     build_report,
     collect_results,
+    compare_stats,
     derive_label,
     format_markdown,
+    plot_caption,
+    summarize,
     write_report,
 )
 
@@ -92,6 +97,18 @@ def expected(name: str, key: str, split: str = "test") -> tuple[float, float]:
     return values.mean(), values.std(ddof=1)
 
 
+# Student t quantiles t_{0.975, dof} from a table, to check the half-widths by hand.
+T975 = {1: 12.706204736174698, 2: 4.302652729749464, 3: 3.182446305284263}
+
+
+def half_width(values) -> float:
+    """The 95% t half-width of the mean, by hand: t_{0.975, n-1} * s / sqrt(n)."""
+    n = len(values)
+    mean = sum(values) / n
+    s = (sum((v - mean) ** 2 for v in values) / (n - 1)) ** 0.5
+    return T975[n - 1] * s / n**0.5
+
+
 def table_lines(markdown: str) -> list[list[str]]:
     rows = [line for line in markdown.splitlines() if line.startswith("| ") and "---" not in line]
     return [[c.strip() for c in line.strip("|").split("|")] for line in rows]
@@ -130,8 +147,10 @@ def test_markdown_table_bold_best_and_notes(multirun):
     body = {cells[0]: cells[1:] for cells in table[1:]}
     assert list(body) == ["*ground truth*", "*random clip*", "*mean pose*", *PAPER_ROWS]
     assert body["*ground truth*"][3] == "-" and body["*ground truth*"][0] == "0.2000 ± 0.0000"
-    mean, std = expected("global", "fgd")
-    assert body["global"][0] == f"{mean:.4f} ± {std:.4f}"
+    mean, _ = expected("global", "fgd")
+    h = half_width([model_metrics("global", seed)["fgd"] for seed in SEEDS])
+    # mean ± 95% t half-width; † as Welch's p against local (the row above) is 0.051 >= 0.05
+    assert body["global"][0] == f"{mean:.4f} ± {h:.4f} †"
     assert body["global"][4] == "2"
     bold = {
         column: [label for label, cells in body.items() if cells[i].startswith("**")]
@@ -144,6 +163,8 @@ def test_markdown_table_bold_best_and_notes(multirun):
         "face_mse": ["global + L_j"],
     }
     assert "gt_fgd" in markdown and "ddof=1" in markdown
+    assert "seeds per model row: 2 (every row)." in markdown
+    assert "Welch's t-test" in markdown and "p >= 0.05" in markdown
 
 
 def test_write_report_csv_and_png(multirun):
@@ -153,10 +174,15 @@ def test_write_report_csv_and_png(multirun):
     assert not list(multirun.glob(".*.tmp*"))  # atomic writes left no temporary files
     with paths["csv"].open(newline="") as handle:
         rows = list(csv.DictReader(handle))
-    assert list(rows[0]) == [
-        "method", "split", "seeds", "fgd_mean", "fgd_std", "beat_align_mean", "beat_align_std",
-        "diversity_mean", "diversity_std", "face_mse_mean", "face_mse_std",
+    per_metric = [
+        "mean", "std", "n", "half_width", "lo", "hi", "interval", "boot_half_width",
+        "p_prev", "sig_prev", "p_best", "sig_best",
     ]  # fmt: skip
+    assert list(rows[0]) == ["method", "split", "seeds"] + [
+        f"{key}_{stat}"
+        for key in ("fgd", "beat_align", "diversity", "face_mse")
+        for stat in per_metric
+    ]  # no jitter columns: these results.json files predate the jitter metrics
     assert [r["method"] for r in rows] == ["ground truth", "random clip", "mean pose", *PAPER_ROWS]
     assert rows[0]["face_mse_mean"] == "" and rows[0]["face_mse_std"] == ""
     for row in rows[3:]:
@@ -166,6 +192,10 @@ def test_write_report_csv_and_png(multirun):
             np.testing.assert_allclose(
                 (float(row[f"{key}_mean"]), float(row[f"{key}_std"])), expected(name, key)
             )
+            h = half_width([model_metrics(name, seed)[key] for seed in SEEDS])
+            np.testing.assert_allclose(float(row[f"{key}_half_width"]), h, rtol=1e-9)
+            assert row[f"{key}_n"] == "2" and row[f"{key}_interval"] == "t"
+            assert row[f"{key}_boot_half_width"] == ""  # old files: no bootstrap intervals
     png = paths["png"].read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 
@@ -228,8 +258,9 @@ def test_val_split(multirun, tmp_path):
     assert all(p.parent == out for p in paths.values())
     markdown = paths["markdown"].read_text()
     assert "val split" in markdown.splitlines()[0]
-    mean, std = expected("local", "fgd", "val")
-    assert f"| local | {mean:.4f} ± {std:.4f} |" in markdown
+    mean, _ = expected("local", "fgd", "val")
+    h = half_width([model_metrics("local", seed, "val")["fgd"] for seed in SEEDS])
+    assert f"| local | {mean:.4f} ± {h:.4f} |" in markdown  # the first row: nothing to compare
     with pytest.raises(ValueError, match="split must be one of"):
         aggregate(collect_results(multirun)[0], split="train")
 
@@ -282,3 +313,436 @@ def test_report_aggregates_a_real_tiny_multirun(tiny_multirun):
         json.loads(p.read_text())["evaluator"] for p in tiny_multirun.rglob("results.json")
     }
     assert len(evaluators) == 1  # every job scored by the same frozen evaluator
+
+
+# --- uncertainty and significance: hand-made results.json files in the new format ---
+
+BOOTSTRAP = {
+    "method": "BCa",
+    "unit": "10 s blocks",
+    "blocks": 72,
+    "resamples": 1000,
+    "confidence": 0.95,
+}
+GT = {
+    "gt_fgd": 0.5,
+    "gt_beat_align": 0.66,
+    "gt_diversity": 3.4,
+    "gt_jitter": 1.2,
+    "gt_fingertip_jitter": 3.5,
+}
+# Per row (paper labels, in the paper's order), per metric: the values of seeds 0, 1, 2.
+SEEDED = {
+    "local": {
+        "fgd": [5.0, 5.2, 5.4],
+        "beat_align": [0.50, 0.51, 0.52],
+        "diversity": [3.0, 3.1, 3.2],
+        "face_mse": [0.010, 0.011, 0.012],
+        "jitter": [1.00, 1.01, 1.02],
+        "fingertip_jitter": [3.0, 3.1, 3.2],
+    },
+    "global": {
+        "fgd": [3.0, 3.1, 3.2],
+        "beat_align": [0.60, 0.61, 0.62],
+        "diversity": [3.05, 3.15, 3.25],
+        "face_mse": [0.005, 0.006, 0.007],
+        "jitter": [1.25, 1.26, 1.27],
+        "fingertip_jitter": [4.0, 4.1, 4.2],
+    },
+    "global + L_j": {
+        "fgd": [2.9, 3.3, 3.0],
+        "beat_align": [0.70, 0.71, 0.72],
+        "diversity": [3.5, 3.6, 3.7],
+        "face_mse": [0.0052, 0.0058, 0.0066],
+        "jitter": [1.40, 1.41, 1.42],
+        "fingertip_jitter": [3.6, 3.5, 3.7],
+    },
+}
+
+
+def ci(value: float, half: float) -> list[float]:
+    return [value - half, value + half]
+
+
+def new_split(values: dict[str, float], half: float = 0.01, **extra) -> dict:
+    """A split dict as the new evaluation writes it: every metric with its ``_ci``."""
+    metrics = {**values, **GT, **extra}
+    out = dict(metrics)
+    for key, value in metrics.items():
+        out[f"{key}_ci"] = None if value is None else ci(value, half * max(abs(value), 1e-3))
+    out.update(
+        num_sequences=8, num_frames=7200, fgd_rows=450, protocol="beat2", bootstrap=BOOTSTRAP
+    )
+    return out
+
+
+def seeded_like(root: Path) -> Path:
+    """3 rows x 3 seeds of new-format results.json files (SEEDED) under ``root``."""
+    for r, (label, metrics) in enumerate(SEEDED.items()):
+        for seed in range(3):
+            values = {key: series[seed] for key, series in metrics.items()}
+            write_job(
+                root / f"{r}_{seed}",
+                ablation_label=label,
+                seed=seed,
+                splits={"test": new_split(values)},
+            )
+    return root
+
+
+@pytest.fixture
+def seeded(tmp_path) -> Path:
+    return seeded_like(tmp_path)
+
+
+def row_of(rows, method):
+    return next(r for r in rows if r["method"] == method)
+
+
+def body_of(markdown: str) -> tuple[list[str], dict[str, list[str]]]:
+    table = table_lines(markdown)
+    return table[0], {cells[0]: cells[1:] for cells in table[1:]}
+
+
+def test_t_interval_half_width_by_hand(seeded):
+    rows = aggregate(collect_results(seeded)[0])
+    for label, metrics in SEEDED.items():
+        row = row_of(rows, label)
+        for key, values in metrics.items():
+            st = row["stats"][key]
+            assert st.n == 3 and st.values == tuple(values)
+            np.testing.assert_allclose(st.mean, np.mean(values), rtol=1e-12)
+            np.testing.assert_allclose(st.std, np.std(values, ddof=1), rtol=1e-12)
+            np.testing.assert_allclose(st.half_width, half_width(values), rtol=1e-9)
+            assert st.interval_kind == "t"
+            np.testing.assert_allclose(
+                st.interval, (st.mean - st.half_width, st.mean + st.half_width)
+            )
+            # the per-job bootstrap intervals are kept, and their mean half-width
+            assert st.intervals == tuple(tuple(ci(v, 0.01 * abs(v))) for v in values)
+            np.testing.assert_allclose(st.boot_half_width, 0.01 * np.mean(np.abs(values)))
+            assert row[key] == (st.mean, st.std)  # the (mean, std) pair as before
+    np.testing.assert_allclose(stats.t.ppf(0.975, 2), T975[2], rtol=1e-12)
+    _, body = body_of(build_report(seeded).markdown())
+    values = SEEDED["local"]["beat_align"]
+    assert body["local"][1] == f"{np.mean(values):.4f} ± {half_width(values):.4f}"
+    assert summarize([]) is None and summarize([2.0]).half_width is None
+
+
+def test_single_seed_cell_shows_the_bootstrap_interval(tmp_path):
+    write_job(
+        tmp_path / "0",
+        ablation_label="global",
+        seed=0,
+        splits={
+            "test": new_split(
+                {
+                    "fgd": None,
+                    "beat_align": 0.71,
+                    "diversity": 3.1,
+                    "face_mse": 0.003,
+                    "jitter": 1.9,
+                    "fingertip_jitter": 4.2,
+                }
+            )
+        },
+    )
+    path = tmp_path / "0" / "results.json"
+    data = json.loads(path.read_text())
+    data["splits"]["test"]["beat_align_ci"] = [0.69, 0.73]
+    path.write_text(json.dumps(data))
+    report = build_report(tmp_path)
+    header, body = body_of(report.markdown())
+    assert header == [
+        "method",
+        "FGD ↓",
+        "BeatAlign ↑",
+        "Diversity ↑",
+        "MSE ↓",
+        "Jitter →GT",
+        "Fingertip jitter →GT",
+        "seeds",
+    ]
+    cells = body["global"]
+    assert cells[0] == "-"  # fgd null: no evaluator
+    assert cells[1] == "0.7100 [0.6900, 0.7300]"
+    assert cells[4] == "1.9000 [1.8810, 1.9190]"
+    st = report.rows[-1]["stats"]["beat_align"]
+    assert st.n == 1 and st.std is None and st.half_width is None
+    assert st.interval == (0.69, 0.73) and st.interval_kind == "job"
+    np.testing.assert_allclose(st.boot_half_width, 0.02)
+    assert body["*ground truth*"][4] == "1.2000 [1.1880, 1.2120]"  # gt_jitter, gt_jitter_ci
+    assert "global: values missing (of 1 job(s)): fgd in 1." in report.notes
+    # without a _ci the single-seed cell stays `± -`
+    write_job(tmp_path / "0", ablation_label="global", splits={"test": {"beat_align": 0.71}})
+    assert "| global | - | 0.7100 ± - |" in build_report(tmp_path).markdown()
+
+
+def test_welch_p_values_match_scipy(seeded):
+    report = build_report(seeded)
+    rows = report.rows
+    order = list(SEEDED)
+    for key in ("fgd", "beat_align", "diversity", "face_mse"):
+        for above, label in itertools.pairwise(order):
+            comparison = row_of(rows, label)["vs_previous"][key]
+            expected_p = stats.ttest_ind(
+                SEEDED[label][key], SEEDED[above][key], equal_var=False
+            ).pvalue
+            assert comparison.test == "welch" and comparison.other == above
+            np.testing.assert_allclose(comparison.p_value, expected_p, rtol=1e-12)
+            assert comparison.significant is bool(expected_p < 0.05)
+        assert row_of(rows, "local")["vs_previous"][key] is None  # the first model row
+    # the jitter metrics are tested on the distance to the ground truth's value
+    distance = {
+        label: np.abs(np.array(m["jitter"]) - GT["gt_jitter"]) for label, m in SEEDED.items()
+    }
+    expected_p = stats.ttest_ind(distance["global"], distance["local"], equal_var=False).pvalue
+    np.testing.assert_allclose(
+        row_of(rows, "global")["vs_previous"]["jitter"].p_value, expected_p, rtol=1e-9
+    )
+    # the same p-values in the CSV
+    paths = report.write()
+    with paths["csv"].open(newline="") as handle:
+        csv_rows = {r["method"]: r for r in csv.DictReader(handle)}
+    expected_p = stats.ttest_ind(
+        SEEDED["global"]["beat_align"], SEEDED["local"]["beat_align"], equal_var=False
+    ).pvalue
+    np.testing.assert_allclose(float(csv_rows["global"]["beat_align_p_prev"]), expected_p)
+    assert csv_rows["global"]["beat_align_sig_prev"] == "yes"
+    assert csv_rows["local"]["beat_align_p_prev"] == "" == csv_rows["local"]["beat_align_sig_prev"]
+
+
+def test_separated_rows_unmarked_overlapping_rows_marked(seeded):
+    _, body = body_of(build_report(seeded).markdown())
+    # clearly separated seeds (local 0.50-0.52 -> global 0.60-0.62): a real difference, no mark
+    assert not body["global"][1].endswith(("†", "≈"))
+    assert not body["global"][0].endswith("†")  # FGD 5.0-5.4 -> 3.0-3.2
+    # overlapping seeds: diversity 3.0-3.2 -> 3.05-3.25, FGD 3.0-3.2 -> 2.9-3.3: marked
+    assert body["global"][2].endswith("†")
+    assert body["global + L_j"][0].endswith("†")
+    # BeatAlign 0.60-0.62 -> 0.70-0.72: the best row, clearly better than the row above
+    assert body["global + L_j"][1].startswith("**") and body["global + L_j"][1].endswith("**")
+    # MSE 0.005-0.007 -> 0.0052-0.0066: marked
+    assert body["global + L_j"][3].endswith("** †")
+
+
+def test_best_row_bold_and_not_significantly_worse_rows_marked(seeded):
+    rows = build_report(seeded).rows
+    _, body = body_of(build_report(seeded).markdown())
+    # FGD: global + L_j (mean 3.067) is best, global (3.1) is not significantly worse
+    assert body["global + L_j"][0].startswith("**") and body["global + L_j"][0].endswith("** †")
+    assert body["global"][0].endswith("≈") and not body["local"][0].endswith("≈")
+    best = row_of(rows, "global")["vs_best"]["fgd"]
+    assert best.other == "global + L_j" and best.significant is False
+    np.testing.assert_allclose(
+        best.p_value,
+        stats.ttest_ind(
+            SEEDED["global"]["fgd"], SEEDED["global + L_j"]["fgd"], equal_var=False
+        ).pvalue,
+    )
+    assert row_of(rows, "global + L_j")["vs_best"]["fgd"] is None  # the best row itself
+    # MSE: global + L_j (0.00587) is best but not significantly better than global (0.006):
+    # bold with † (vs the row above), and global is ≈ (vs the best)
+    assert body["global + L_j"][3].startswith("**") and body["global + L_j"][3].endswith("** †")
+    assert body["global"][3].endswith("≈") and not body["global"][3].startswith("**")
+    # BeatAlign: the best row wins clearly: nobody is ≈
+    assert not any(cells[1].endswith("≈") for cells in body.values())
+
+
+def test_jitter_bold_is_closest_to_ground_truth(seeded):
+    markdown = build_report(seeded).markdown()
+    header, body = body_of(markdown)
+    assert header[5:7] == ["Jitter →GT", "Fingertip jitter →GT"]
+    # jitter: local is the smallest (1.01) but global (1.26) is closest to gt_jitter 1.2
+    assert body["global"][4].startswith("**") and not body["local"][4].startswith("**")
+    # fingertip: local (3.1) is the smallest, global + L_j (3.6) closest to 3.5
+    assert body["global + L_j"][5].startswith("**")
+    assert not body["local"][5].startswith("**") and not body["global"][5].startswith("**")
+    assert body["*ground truth*"][4] == "1.2000 ± 0.0000"
+    assert "closest to the ground truth" in markdown and "not when smallest" in markdown
+
+
+def test_single_seed_rows_use_interval_overlap(tmp_path):
+    root = tmp_path / "runs"
+    jobs = {  # label: (beat_align, its bootstrap interval)
+        "local": (0.50, [0.48, 0.52]),
+        "global": (0.51, [0.49, 0.53]),  # overlaps local's: not significant
+        "global + L_j": (0.60, [0.58, 0.62]),  # disjoint from global's: significant
+        "global + L_j + L_s": (0.61, None),  # no interval: undecided
+    }
+    for i, (label, (value, interval)) in enumerate(jobs.items()):
+        split = {"beat_align": value, "fgd": 1.0 + i, "fgd_ci": None}
+        if interval is not None:
+            split["beat_align_ci"] = interval
+        write_job(root / str(i), ablation_label=label, seed=0, splits={"test": split})
+    for seed, value in enumerate([0.615, 0.625, 0.62]):  # 3 seeds vs the one-seed row above
+        write_job(
+            root / f"m{seed}",
+            ablation_label="global + L_j + L_s + L_m",
+            seed=seed,
+            splits={"test": {"beat_align": value}},
+        )
+    report = build_report(root)
+    rows = report.rows
+    assert row_of(rows, "global")["vs_previous"]["beat_align"].overlap is True
+    assert row_of(rows, "global")["vs_previous"]["beat_align"].significant is False
+    assert row_of(rows, "global + L_j")["vs_previous"]["beat_align"].significant is True
+    undecided = row_of(rows, "global + L_j + L_s")["vs_previous"]["beat_align"]
+    assert undecided.test is None and undecided.significant is None
+    # 3 seeds after a one-seed row without an interval: undecided too
+    assert row_of(rows, "global + L_j + L_s + L_m")["vs_previous"]["beat_align"].test is None
+    _, body = body_of(report.markdown())
+    assert body["global"][1] == "0.5100 [0.4900, 0.5300] †"
+    assert body["global + L_j"][1] == "0.6000 [0.5800, 0.6200] ≈"  # overlaps the best (0.61)
+    assert body["global + L_j + L_s"][1] == "0.6100 ± -"
+    assert body["global + L_j + L_s + L_m"][1].startswith("**0.6200 ± ")
+    # one seed against three: the bootstrap interval against the t-interval
+    three = summarize([0.605, 0.615, 0.61])
+    one = summarize([0.60], [(0.58, 0.62)])
+    assert compare_stats(one, three).overlap is True
+    assert compare_stats(summarize([0.70], [(0.69, 0.71)]), three).significant is True
+    with (report.write()["csv"]).open(newline="") as handle:
+        csv_rows = {r["method"]: r for r in csv.DictReader(handle)}
+    assert csv_rows["global"]["beat_align_p_prev"] == "overlap"
+    assert csv_rows["global"]["beat_align_sig_prev"] == "no"
+    assert csv_rows["global + L_j"]["beat_align_p_prev"] == "no overlap"
+    assert csv_rows["global + L_j"]["beat_align_p_best"] == "overlap"
+    assert csv_rows["global + L_j + L_s"]["beat_align_p_prev"] == ""
+    assert csv_rows["global + L_j + L_s"]["beat_align_sig_prev"] == ""
+    assert csv_rows["global"]["beat_align_interval"] == "job"
+    assert (csv_rows["global"]["beat_align_lo"], csv_rows["global"]["beat_align_hi"]) == (
+        "0.49",
+        "0.53",
+    )
+    caption = plot_caption(rows)
+    assert "Student t" in caption and "the job's own interval over test blocks" in caption
+    assert "no bar for a one-seed value without one" in caption
+    assert "no bar" not in plot_caption(build_report(seeded_like(tmp_path / "3x3")).rows)
+
+
+def test_identical_seed_values_are_not_significant():
+    same = summarize([1.0, 1.0])
+    assert compare_stats(same, summarize([1.0, 1.0])).significant is False
+    assert compare_stats(same, summarize([2.0, 2.0])).significant is True
+    assert compare_stats(same, None) is None
+
+
+def test_old_format_files_still_report(multirun):
+    """The fixture's results.json files predate intervals and jitter: no new columns, t cells,
+    no evaluation-settings note, and a new-format job among them is fine."""
+    report = build_report(multirun)
+    header, body = body_of(report.markdown())
+    assert header == ["method", "FGD ↓", "BeatAlign ↑", "Diversity ↑", "MSE ↓", "seeds"]
+    assert all(r["jitter"] is None and r["stats"]["jitter"] is None for r in report.rows)
+    assert not any("protocol" in note or "bootstrap" in note for note in report.notes)
+    assert "closest to the ground truth" not in report.markdown()
+    values = [model_metrics("local", seed)["diversity"] for seed in SEEDS]
+    assert body["local"][2] == f"**{np.mean(values):.4f} ± {half_width(values):.4f}**"
+    # one new-format job among old ones
+    split = new_split(model_metrics("global", 2))
+    write_job(multirun / "new", ablation_label="global", seed=2, splits={"test": split})
+    report = build_report(multirun)
+    row = row_of(report.rows, "global")
+    assert row["seeds"] == 3 and row["stats"]["fgd"].intervals.count(None) == 2
+    note = next(n for n in report.notes if "protocol" in n)
+    assert "not recorded by 10 job(s)" in note
+    report.write()
+
+
+def test_notes_state_seeds_protocol_bootstrap_and_fgd_rows_once(seeded, tmp_path):
+    report = build_report(seeded)
+    notes = report.notes
+    assert "seeds per model row: 3 (every row)." in notes
+    evaluation = [n for n in notes if "protocol" in n]
+    assert evaluation == [
+        "evaluation protocol `beat2`; per-job intervals: 95% BCa bootstrap over 10 s blocks of "
+        "the recordings (72 blocks, 1000 resamples); FGD feature rows: 450."
+    ]
+    assert report.markdown().count("BCa") == 1
+    # as the evaluation writes it: the FGD interval method and a resampling seed (not compared)
+    for seed, path in enumerate(sorted(seeded.rglob("results.json"))):
+        data = json.loads(path.read_text())
+        data["splits"]["test"]["bootstrap"].update(fgd_method="jackknife", seed=seed)
+        path.write_text(json.dumps(data))
+    (note,) = [n for n in build_report(seeded).notes if "protocol" in n]
+    assert "(72 blocks, 1000 resamples, FGD: jackknife); FGD feature rows: 450." in note
+    assert "differs" not in note
+    # interval settings under "interval", by a jackknife: named as such
+    for path in sorted(seeded.rglob("results.json")):
+        data = json.loads(path.read_text())
+        test = data["splits"]["test"]
+        test["interval"] = {**test.pop("bootstrap"), "method": "jackknife"}
+        del test["interval"]["resamples"]
+        path.write_text(json.dumps(data))
+    (note,) = [n for n in build_report(seeded).notes if "protocol" in n]
+    assert (
+        "per-job intervals: 95% jackknife over 10 s blocks of the recordings (72 blocks, " in note
+    )
+    # mixed protocols are called out
+    path = seeded / "0_0" / "results.json"
+    data = json.loads(path.read_text())
+    data["splits"]["test"]["protocol"] = "strict"
+    path.write_text(json.dumps(data))
+    write_job(
+        seeded / "3_0",
+        ablation_label="global + L_j + L_s",
+        seed=0,
+        splits={"test": {"beat_align": 0.8}},
+    )
+    notes = build_report(seeded).notes
+    assert "seeds per model row: local 3, global 3, global + L_j 3, global + L_j + L_s 1." in notes
+    note = next(n for n in notes if "protocol" in n)
+    assert "differs between jobs: `beat2` (8 job(s)), `strict` (1 job(s))" in note
+    assert note.endswith("rows evaluated differently are not comparable.")
+
+
+def test_csv_columns_with_jitter(seeded):
+    paths = write_report(seeded)
+    with paths["csv"].open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        rows = {r["method"]: r for r in reader}
+        columns = reader.fieldnames
+    per_metric = [
+        "mean",
+        "std",
+        "n",
+        "half_width",
+        "lo",
+        "hi",
+        "interval",
+        "boot_half_width",
+        "p_prev",
+        "sig_prev",
+        "p_best",
+        "sig_best",
+    ]
+    expected_columns = ["method", "split", "seeds"]
+    for key in ("fgd", "beat_align", "diversity", "face_mse", "jitter", "fingertip_jitter"):
+        expected_columns += [f"{key}_{stat}" for stat in per_metric]
+        if "jitter" in key:
+            expected_columns.append(f"{key}_gt_gap")
+    assert columns == expected_columns
+    assert list(rows) == ["ground truth", "local", "global", "global + L_j"]
+    row = rows["global"]
+    values = SEEDED["global"]["jitter"]
+    np.testing.assert_allclose(float(row["jitter_half_width"]), half_width(values), rtol=1e-9)
+    np.testing.assert_allclose(float(row["jitter_boot_half_width"]), 0.01 * np.mean(values))
+    np.testing.assert_allclose(float(row["jitter_gt_gap"]), abs(np.mean(values) - 1.2))
+    np.testing.assert_allclose(
+        float(row["fgd_p_best"]),
+        stats.ttest_ind(
+            SEEDED["global"]["fgd"], SEEDED["global + L_j"]["fgd"], equal_var=False
+        ).pvalue,
+    )
+    assert row["fgd_sig_best"] == "no" and rows["global + L_j"]["fgd_p_best"] == ""
+    assert rows["ground truth"]["face_mse_mean"] == "" and rows["ground truth"]["seeds"] == "9"
+    png = paths["png"].read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_cli_prints_marks_and_legend(seeded, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "400")
+    assert main([str(seeded)]) == 0
+    printed = capsys.readouterr().out
+    assert "†" in printed and "≈" in printed and "Jitter →GT" in printed
+    assert "legend: significance: when both rows have >= 2 seeds" in " ".join(printed.split())

@@ -26,5 +26,5 @@ evaluation:
   every_n_epochs: 5
   max_sequences: null
   steps: null
-  mean_speed_path: null
-  face_model_path: null
+  # The metrics group (protocol, BeatAlign normaliser, face model) of the whole run.
+  metrics: ${metrics}

@@ -4,7 +4,8 @@ root: null
 cache_dir: ${paths.cache_dir}
 synthetic:
   speakers: 4
-  minutes: 6.0
+  minutes: 6.0         # train + additional: what 6 minutes give (about 4.3 min with 4 speakers)
+  eval_minutes: 4.0    # val and test each (about 8 x 30 s); null: 15 % of each speaker's time
   seed: 0
 speakers: all
 use_additional: false

@@ -24,5 +24,6 @@ task:
 pretrain:
   vae:
     max_epochs: 100
-  evaluator:
-    max_epochs: 100
+  evaluator:  # to a validation plateau (task.early_stopping), step-based like the quickstart's
+    max_steps: 30000
+    val_check_interval: 1000

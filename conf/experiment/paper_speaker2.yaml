@@ -22,5 +22,6 @@ task:
 pretrain:
   vae:
     max_epochs: 100
-  evaluator:
-    max_epochs: 100
+  evaluator:  # to a validation plateau (task.early_stopping), step-based like the quickstart's
+    max_steps: 10000
+    val_check_interval: 500

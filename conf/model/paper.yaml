@@ -19,7 +19,8 @@ vae:
   latent_dim: 128
   depth: 2
   heads: 4
+# One feature row per 16 frames; 64 features for BEAT2, whose splits give thousands of rows.
 evaluator:
   _target_: globaldiff.models.evaluator.MotionAutoencoder
   width: 256
-  code_channels: 32
+  feature_dim: 64

@@ -19,7 +19,9 @@ vae:
   latent_dim: 64
   depth: 1
   heads: 4
+# One feature row per 16 frames; 16 features, so that a split's ~440 rows estimate the 16 x 16
+# covariance (docs/metrics.md: the measurement behind width and features).
 evaluator:
   _target_: globaldiff.models.evaluator.MotionAutoencoder
-  width: 256
-  code_channels: 32
+  width: 128
+  feature_dim: 16

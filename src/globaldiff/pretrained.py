@@ -110,6 +110,9 @@ def _pretraining_config(cfg: DictConfig, task: str, run_dir: Path) -> DictConfig
         sub.trainer.max_steps = -1
         for name, value in cfg.pretrain[task].items():
             sub.trainer[name] = value
+        steps, every = sub.trainer.get("max_steps", -1), sub.trainer.get("val_check_interval")
+        if isinstance(every, int) and steps and steps > 0 and every > steps:
+            sub.trainer.val_check_interval = int(steps)  # validate (and checkpoint) at least once
         sub.test = False
         sub.print_config = False
         sub.ckpt_path = None

@@ -108,6 +108,20 @@ class MotionRepresentation:
             return skeleton.positions_from_global(rot, translation)
         return skeleton.positions_from_local(rot, translation)
 
+    def body_positions(self, frames: torch.Tensor, skeleton: Skeleton) -> torch.Tensor:
+        """Body-relative joint positions ``(..., 55, 3)``: the root rotation set to identity and the
+        translation to zero, everything else as in the frames.
+
+        This is how the BEAT2 evaluation (PantoMatrix ``emage_evaltools``) places the body for
+        BeatAlign and L1 diversity: SMPL-X with ``global_orient = 0`` and ``transl = 0``, so the
+        pelvis stays at ``rest_joints[0]`` and a turning or walking speaker does not move the
+        joints. Chained FK over the local rotations, as SMPL-X does, for both kinds.
+        """
+        rot = self.local_rotations(frames).clone()
+        rot[..., 0, :, :] = torch.eye(3, dtype=rot.dtype, device=rot.device)
+        translation = rot.new_zeros(*rot.shape[:-3], 3)
+        return skeleton.positions_from_local(rot, translation)
+
     # ------------------------------------------------------------------ augmentation
     def mirror(self, frames: torch.Tensor) -> torch.Tensor:
         """Left/right mirrored frames ``(..., 333)`` (a new tensor; the input is never modified).

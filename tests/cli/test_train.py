@@ -15,6 +15,8 @@ GROUPS = {
     "paths": ["default"],
     "audio": ["librosa", "wavlm"],
     "loss": ["default"],
+    "metrics": ["default"],
+    "pretrain": ["default"],
     "representation": ["global", "local"],
     "model": ["small", "paper"],
     "task": ["quickstart", "generator", "vae", "evaluator"],

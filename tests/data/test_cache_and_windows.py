@@ -175,3 +175,67 @@ def test_mirror_augmentation_never_mutates_the_cache(tiny_corpus, tmp_path):
     np.testing.assert_array_equal(np.array(split.motion), before)
     with pytest.raises(ValueError, match="seed_frames"):
         MotionWindows(split, MotionRepresentation(), window=8, seed_frames=8)
+
+
+def test_cache_carries_each_recordings_betas(tmp_path):
+    """``{split}/betas.npy`` holds each recording's npz betas (zero-padded or cut to 300)."""
+    from .conftest import write_split
+
+    root = tmp_path / "corpus"
+    rng = np.random.default_rng(7)
+    betas = {
+        "1_a_0_1_1": rng.normal(0, 1, 300).astype(np.float32),
+        "1_a_0_2_2": rng.normal(0, 1, 10).astype(np.float32),  # short: zero-padded
+        "2_b_0_1_1": rng.normal(0, 1, 400).astype(np.float32),  # long: the first 300
+        "2_b_0_2_2": rng.normal(0, 1, 300).astype(np.float32),
+    }
+    splits = {"1_a_0_1_1": "train", "1_a_0_2_2": "train", "2_b_0_1_1": "train"}
+    for k, (recording_id, values) in enumerate(betas.items()):
+        write_recording(root, recording_id, 70 + 10 * k, seed=k, betas=values)
+    write_split(root, [(i, splits.get(i, "test")) for i in betas])
+    cache = _build(root, tmp_path / "cache")
+    for name in cache.splits:
+        split = cache.split(name)
+        assert split.betas.shape == (len(split.recordings), 300)
+        assert split.betas.dtype == np.float32
+        assert (cache.path / name / "betas.npy").is_file()
+        for index, info in enumerate(split.recordings):
+            with np.load(root / "smplxflame_30" / f"{info.id}.npz") as npz:
+                expected = np.zeros(300, np.float32)
+                stored = npz["betas"][:300]
+                expected[: len(stored)] = stored
+            got = split.recording(index)["betas"]
+            assert isinstance(got, torch.Tensor) and got.dtype == torch.float32
+            assert got.shape == (300,)
+            np.testing.assert_array_equal(got.numpy(), expected)
+    np.testing.assert_array_equal(cache.split("train").betas[1, 10:], 0.0)
+    np.testing.assert_array_equal(cache.split("train").betas[2], betas["2_b_0_1_1"][:300])
+
+
+def test_a_cache_of_an_older_format_is_rebuilt_not_read(tiny_corpus, tmp_path, monkeypatch):
+    import globaldiff.data.cache as cache_module
+
+    # What the code before betas.npy wrote: the same config under version 1, without betas.
+    monkeypatch.setattr(cache_module, "CACHE_VERSION", 1)
+    old = _build(tiny_corpus, tmp_path / "cache")
+    for name in old.splits:
+        (old.path / name / "betas.npy").unlink()
+    monkeypatch.undo()
+    assert cache_module.CACHE_VERSION >= 2
+
+    loads = {"n": 0}
+    real = cache_module.load_recording
+
+    def counting(*args, **kwargs):
+        loads["n"] += 1
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cache_module, "load_recording", counting)
+    new = _build(tiny_corpus, tmp_path / "cache")
+    assert new.path != old.path  # rebuilt from every recording
+    assert loads["n"] == len(select_recordings(tiny_corpus)) == 5
+    assert new.meta["config"]["version"] == cache_module.CACHE_VERSION
+    assert new.split("train").recording(0)["betas"].shape == (300,)
+    assert (old.path / "meta.json").is_file()  # left alone, and never opened as current
+    with pytest.raises(ValueError, match="format version 1.*preprocess again"):
+        cache_module.MotionCache(old.path)

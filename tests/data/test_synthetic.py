@@ -1,5 +1,6 @@
 """The synthetic BEAT2 corpus: layout and dtypes of the real data, determinism, plausible bodies,
-gestures and face in sync with the audio, per-speaker style, atomic writing, argument checks."""
+gestures and face in sync with the audio, per-speaker style, no constant rotation channel, large
+val/test splits with ``eval_minutes``, atomic writing, argument checks."""
 
 from __future__ import annotations
 
@@ -18,16 +19,26 @@ from scipy.signal import argrelextrema
 from scipy.stats import spearmanr
 
 from globaldiff.data import load_beat2_motion, synthetic
-from globaldiff.data.synthetic import minimum_minutes, write_synthetic_beat2
+from globaldiff.data.synthetic import (
+    minimum_eval_minutes,
+    minimum_minutes,
+    speaker_rest_joints,
+    speaker_style,
+    write_synthetic_beat2,
+)
 from globaldiff.kinematics import (
     SMPLX_FINGERTIPS,
     SMPLX_JOINT_GROUPS,
+    SMPLX_JOINT_NAMES,
     Skeleton,
     axis_angle_to_matrix,
     load_rest_joint_table,
+    matrix_to_rot6d,
 )
 
 SPEAKERS, MINUTES, SEED = 2, 1.5, 0
+# The datamodule's default corpus (conf/data/synthetic.yaml): 4 speakers, 6 minutes, seed 0.
+EVAL_MINUTES = 4.0
 ID_PATTERN = re.compile(r"^(\d+)_([a-z]+)_0_(\d+)_\3$")
 # Keys, dtypes and shapes of a real BEAT2 smplxflame_30 npz (T = number of frames).
 EXPECTED_FIELDS = {
@@ -53,6 +64,13 @@ def corpus(tmp_path_factory) -> Path:
     )
     assert returned == root
     return root
+
+
+@pytest.fixture(scope="module")
+def eval_corpus(tmp_path_factory) -> Path:
+    """The datamodule's default corpus: the default arguments with ``eval_minutes=4``."""
+    root = tmp_path_factory.mktemp("synthetic_eval") / "beat_english_v2.0.0"
+    return write_synthetic_beat2(root, eval_minutes=EVAL_MINUTES, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +123,18 @@ def _beat_align(onsets: np.ndarray, beats: np.ndarray, sigma: float) -> float:
     nearest motion beat."""
     distance = np.abs(onsets[:, None] - beats[None, :]).min(axis=1)
     return float(np.exp(-(distance**2) / (2 * sigma**2)).mean())
+
+
+def _read_splits(root: Path) -> dict[str, str]:
+    with open(root / "train_test_split.csv", newline="") as handle:
+        return {row["id"]: row["type"] for row in csv.DictReader(handle)}
+
+
+def _local_rot6d(poses: np.ndarray) -> np.ndarray:
+    """Local 6D rotations ``(T, 330)`` (first two columns of each joint's rotation relative to its
+    parent) of BEAT2 poses ``(T, 165)``."""
+    matrices = axis_angle_to_matrix(torch.from_numpy(poses).double().reshape(-1, 55, 3))
+    return matrix_to_rot6d(matrices).reshape(len(poses), 330).numpy()
 
 
 def _file_bytes(root: Path) -> dict[str, bytes]:
@@ -336,6 +366,75 @@ def test_speakers_differ_in_handedness(recordings):
     assert max(log_ratio.values()) - min(log_ratio.values()) > math.log(2.0), log_ratio
 
 
+def test_every_local_rotation_channel_varies(eval_corpus):
+    """Every one of the 330 local 6D channels varies, as in motion capture: no joint is frozen.
+
+    Measured over the datamodule's default corpus (generator version 2): the smallest
+    per-channel standard deviation is 1.4e-3 (jaw, R00: its side motion), 22 channels are below
+    3e-3; before the micro-motion (version 1), 132 channels were below 1e-3 and 104 exactly
+    constant (hips, knees, ankles, feet, collars, elbows, wrists, jaw, fingers, thumbs).
+    """
+    floor = 1e-3
+    rot6d = []
+    for recording_id in _read_splits(eval_corpus):
+        with np.load(eval_corpus / "smplxflame_30" / f"{recording_id}.npz") as data:
+            rot6d.append(_local_rot6d(data["poses"]))
+    std = np.concatenate(rot6d).std(axis=0)
+    assert std.shape == (330,)
+    frozen = [
+        f"{SMPLX_JOINT_NAMES[c // 6]}[{c % 6}]={std[c]:.1e}" for c in np.flatnonzero(std < floor)
+    ]
+    assert not frozen, frozen
+
+
+# ---------------------------------------------------------------------------------------- eval split
+def test_eval_minutes_gives_large_val_and_test_and_keeps_train(eval_corpus):
+    """With ``eval_minutes=4`` (the datamodule's default) val and test hold about 4 minutes each, two
+    recordings of about 30 s per speaker, enough for an FGD over 16-frame rows (>= 300 each);
+    train and additional keep exactly the recordings the plan without ``eval_minutes`` gives."""
+    splits = _read_splits(eval_corpus)
+    frames = {i: sf.info(eval_corpus / "wave16k" / f"{i}.wav").frames * 30 // 16000 for i in splits}
+    for split in ("val", "test"):
+        ids = [i for i, t in splits.items() if t == split]
+        assert sorted(int(i.split("_")[0]) for i in ids) == [1, 1, 2, 2, 3, 3, 4, 4]
+        assert all(27.0 <= frames[i] / 30 <= 33.0 for i in ids), [frames[i] / 30 for i in ids]
+        seconds = sum(frames[i] for i in ids) / 30
+        assert seconds == pytest.approx(EVAL_MINUTES * 60, rel=0.1) and seconds >= 160
+        assert sum(frames[i] // 16 for i in ids) >= 300
+
+    without = [r for r in synthetic._plan_corpus(4, 6.0, 0) if r.split in ("train", "additional")]
+    # The same train recordings (ids, lengths and, below, content); the additional one keeps its
+    # length (its take number follows the longer val and test parts).
+    train = {i: frames[i] for i, t in splits.items() if t == "train"}
+    assert train == {r.recording_id: r.num_frames for r in without if r.split == "train"}
+    additional = [frames[i] for i, t in splits.items() if t == "additional"]
+    assert additional == [r.num_frames for r in without if r.split == "additional"]
+    first = next(r for r in without if r.split == "train")
+    style = speaker_style(0, first.speaker)
+    fields, wave = synthetic._synthesize_recording(0, first, style, speaker_rest_joints(style))
+    with np.load(eval_corpus / "smplxflame_30" / f"{first.recording_id}.npz") as data:
+        assert np.array_equal(data["poses"], fields["poses"])
+    assert np.array_equal(
+        sf.read(eval_corpus / "wave16k" / f"{first.recording_id}.wav", dtype="float32")[0], wave
+    )
+
+
+def test_minimum_eval_corpus(tmp_path):
+    least = minimum_eval_minutes(3)
+    root = write_synthetic_beat2(
+        tmp_path / "least", speakers=3, minutes=minimum_minutes(3), eval_minutes=least,
+        progress=False,
+    )  # fmt: skip
+    splits = _read_splits(root)
+    assert len(splits) == 3 * 3 + 1
+    for recording_id, split in splits.items():
+        seconds = sf.info(root / "wave16k" / f"{recording_id}.wav").duration
+        assert seconds >= synthetic.MIN_RECORDING_SECONDS - 1e-9, (recording_id, split)
+    with pytest.raises(ValueError, match=f"eval_minutes >= {least:g}"):
+        write_synthetic_beat2(tmp_path / "less", speakers=3, eval_minutes=least - 0.05)
+    assert not (tmp_path / "less").exists()
+
+
 # ---------------------------------------------------------------------------------------- writing
 def test_existing_out_dir_and_overwrite(tmp_path):
     small = {"speakers": 1, "minutes": minimum_minutes(1), "progress": False}
@@ -425,6 +524,13 @@ def test_minimum_corpus(tmp_path):
         ({"minutes": 0.5}, ValueError, "too short for 4 speakers"),
         ({"seed": -1}, ValueError, "non-negative"),
         ({"seed": 1.5}, ValueError, "non-negative"),
+        ({"eval_minutes": 0}, ValueError, "positive"),
+        ({"eval_minutes": -4.0}, ValueError, "positive"),
+        ({"eval_minutes": float("nan")}, ValueError, "positive"),
+        ({"eval_minutes": float("inf")}, ValueError, "positive"),
+        ({"eval_minutes": "4"}, TypeError, "number"),
+        ({"eval_minutes": True}, TypeError, "number"),
+        ({"eval_minutes": 0.3}, ValueError, "too short for 4 speakers"),
     ],
 )
 def test_argument_validation(tmp_path, arguments, error, message):

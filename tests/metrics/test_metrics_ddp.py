@@ -2,7 +2,9 @@
 
 Both ranks get different numbers of sequences / feature rows of the same data (rank 0 may even get
 none for one metric); torchmetrics sums the states in ``compute()`` because a process group is
-initialised, and every rank must then return the value one process gets on all the data.
+initialised, and every rank must then return the value one process gets on all the data. The
+same holds for the intervals over 10 s blocks: their per-block states are gathered and sorted by
+sequence key, so every rank gets the single process's interval, even a rank that saw nothing.
 """
 
 from __future__ import annotations
@@ -17,7 +19,14 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from globaldiff.metrics import BeatAlign, FaceErrors, FrechetGestureDistance, L1Diversity
+from globaldiff.metrics import (
+    BeatAlign,
+    FaceErrors,
+    FrechetGestureDistance,
+    IntervalConfig,
+    Jitter,
+    L1Diversity,
+)
 
 WORLD_SIZE = 2
 FPS = 30.0
@@ -32,7 +41,7 @@ def make_data(seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     data = {"motion": [], "onsets": [], "face": [], "real": [], "fake": []}
     for i in range(len(SHARDS)):
-        frames = 200 + 37 * i
+        frames = 400 + 137 * i  # 1 to 3 blocks of 10 s
         pos = torch.cumsum(0.02 * torch.randn(frames, 55, 3, generator=gen, dtype=torch.float64), 0)
         data["motion"].append(pos)
         data["onsets"].append(np.sort(rng.uniform(0.0, frames / FPS, size=12)))
@@ -45,25 +54,40 @@ def make_data(seed: int = 0) -> dict:
 
 
 def run_metrics(data: dict, indices, l1_indices=None) -> dict[str, float]:
-    """Update the four metrics with the sequences ``indices`` and compute them."""
+    """Update the metrics with the sequences ``indices`` (keyed by their index, as the evaluation
+    keys recordings) and compute them and their intervals (jackknife and BCa bootstrap)."""
     l1_indices = indices if l1_indices is None else l1_indices
     bc = BeatAlign(mean_speed=np.full(55, 0.5))
     l1 = L1Diversity()
     face = FaceErrors()
+    jitter = Jitter()
     fgd = FrechetGestureDistance(FEATURE_DIM)
     for i in indices:
-        bc.update(data["motion"][i], onsets=data["onsets"][i])
-        face.update(*data["face"][i])
-        fgd.update(data["real"][i], real=True)
-        fgd.update(data["fake"][i], real=False)
+        frames = len(data["motion"][i])
+        bc.update(data["motion"][i], onsets=data["onsets"][i], key=i)
+        face.update(*data["face"][i], key=i)
+        jitter.update(data["motion"][i], key=i)
+        for name, real in (("real", True), ("fake", False)):
+            rows = data[name][i]
+            starts = np.linspace(0, frames - 1, len(rows)).astype(int)
+            fgd.update(rows, real=real, key=i, frames=starts, num_frames=frames)
     for i in l1_indices:
-        l1.update(data["motion"][i])
-    return {
+        l1.update(data["motion"][i], key=i)
+    out = {
         "bc": bc.compute().item(),
         "l1": l1.compute().item(),
+        "jitter": jitter.compute().item(),
         "fgd": fgd.compute().item(),
         **{k: v.item() for k, v in face.compute().items()},
     }
+    bca = IntervalConfig(method="bca", resamples=200)
+    for name, metric in (("bc", bc), ("l1", l1), ("jitter", jitter), ("fgd", fgd)):
+        out[f"{name}_ci"] = metric.interval()
+        if name != "fgd":
+            out[f"{name}_bca"] = metric.interval(bca)
+    for name, ci in face.intervals().items():
+        out[f"{name}_ci"] = ci
+    return out
 
 
 def _worker(rank: int, port: int, out_dir: str) -> None:
@@ -110,6 +134,20 @@ def test_every_rank_gets_the_single_process_value(ddp_results, single_process, k
     assert np.isfinite(expected) and expected != 0
     for rank, result in enumerate(ddp_results):
         assert result[key] == pytest.approx(expected, rel=1e-6), f"rank {rank}"
+
+
+@pytest.mark.parametrize(
+    "key",
+    ["fgd_ci", "bc_ci", "l1_ci", "jitter_ci", "face_mse_ci", "face_lvd_ci", "bc_bca", "l1_bca",
+     "jitter_bca"],
+)  # fmt: skip
+def test_every_rank_gets_the_single_process_interval(ddp_results, single_process, key):
+    expected = single_process[key]
+    assert expected is not None and expected[0] < expected[1]
+    value = single_process[key.split("_ci")[0].split("_bca")[0]]
+    assert expected[0] <= value <= expected[1]
+    for rank, result in enumerate(ddp_results):
+        assert result[key] == pytest.approx(expected, rel=1e-9), f"rank {rank}"
 
 
 def test_shards_are_uneven_and_cover_the_data():

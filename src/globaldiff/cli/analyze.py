@@ -1,7 +1,8 @@
-"""``globaldiff-analyze``: analyses that need no trained model.
+"""``globaldiff-analyze``: analyses of the representation, of generated motion and of the FGD ruler.
 
 globaldiff-analyze error-accumulation [--npz F] [--rest-joints F --speaker N] --out DIR
 globaldiff-analyze fingertip-trajectory --motion local=L.npz --motion global=G.npz --out fig.png
+globaldiff-analyze fgd-ruler --out DIR [--split val] [evaluator_ckpt_path=E|auto] [data=...]
 """
 
 from __future__ import annotations
@@ -54,7 +55,77 @@ def _parser() -> argparse.ArgumentParser:
     tip.add_argument("--frames", type=int, default=300)
     tip.add_argument("--rest-joints", type=Path, help="per-speaker rest joints (.mat/.npz)")
     tip.add_argument("--speaker", type=int, help="speaker id in --rest-joints")
+    ruler = commands.add_parser(
+        "fgd-ruler",
+        help="the FGD ruler's self-check: FGD against the ground truth for known perturbations",
+        description="FGD (with 95%% intervals) of the split's ground truth against its own halves, "
+        "other recordings, a time shift, rotation noise (local and global, sigma 0.01/0.03/0.1) "
+        "and the mean pose; writes fgd_ruler.csv and fgd_ruler.png to --out. Trailing key=value "
+        "arguments are globaldiff-eval overrides (data=, data.root=, evaluator_ckpt_path=, ...).",
+    )
+    ruler.add_argument("--out", type=Path, required=True, help="output folder")
+    ruler.add_argument("--split", default="val", choices=("val", "test"))
+    ruler.add_argument("--seed", type=int, default=0, help="noise seed")
+    ruler.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
     return parser
+
+
+def _fgd_ruler(args: argparse.Namespace, console) -> int:
+    from hydra.utils import instantiate
+    from rich.table import Table
+
+    from ..analysis.fgd_ruler import fgd_ruler, plot_ruler, write_ruler_csv
+    from ..evaluation import MetricSettings
+    from ..lightning.evaluation import load_evaluator, mean_pose_frame
+    from ..representation import MotionRepresentation
+    from .eval import _evaluator_path
+    from .train import load_config
+
+    try:
+        cfg = load_config(
+            [*args.overrides, f"split={args.split}"], "eval", run_dir=args.out / "eval"
+        )
+        evaluator_path = _evaluator_path(cfg)
+        if evaluator_path is None:
+            raise ValueError("the ruler needs an evaluator: evaluator_ckpt_path=auto or a path")
+        evaluator = load_evaluator(evaluator_path)
+        representation = MotionRepresentation("global")
+        data = instantiate(cfg.data, representation="global", audio=instantiate(cfg.audio))
+        data.setup("test")
+        recordings = data.recordings(args.split)
+        other = "test" if args.split == "val" else "val"
+        other_split = data.recordings(other) if other in data.cache.splits else None
+        settings = MetricSettings.from_config(cfg.metrics)
+        probes = fgd_ruler(
+            evaluator, recordings, representation, mean_pose_frame(data.stats["motion_mean"]),
+            other_split=other_split, seed=args.seed, interval=settings.interval,
+            block_seconds=settings.block_seconds,
+        )  # fmt: skip
+    except (FileNotFoundError, KeyError, ValueError) as error:
+        console.print(f"[red]error:[/red] {error}", highlight=False, soft_wrap=True)
+        return 2
+    title = f"FGD ruler, {args.split} split ({len(recordings)} recordings), {evaluator_path}"
+    csv_path = write_ruler_csv(probes, args.out / "fgd_ruler.csv")
+    png_path = plot_ruler(probes, args.out / "fgd_ruler.png", title=f"FGD ruler, {args.split}")
+    table = Table(title=title)
+    for column in ("probe", "FGD", "95% interval", "rows"):
+        table.add_column(column, justify="right")
+    for p in probes:
+        interval = "-" if p.fgd_lo is None else f"[{p.fgd_lo:.4g}, {p.fgd_hi:.4g}]"
+        table.add_row(p.probe, f"{p.fgd:.4g}", interval, str(p.rows))
+    console.print(table)
+    by_name = {p.probe: p.fgd for p in probes}
+    for floor in ("other split", "halves"):
+        if "mean pose" in by_name and by_name.get(floor):
+            console.print(
+                f"mean pose / {floor}: {by_name['mean pose'] / by_name[floor]:.1f}x (how far the "
+                "ruler puts a still pose, in units of real motion's own floor)"
+            )
+    summary = evaluator.validation_summary
+    if summary:
+        console.print(f"evaluator validation: {summary}")
+    console.print(f"wrote {csv_path} and {png_path}")
+    return 0
 
 
 def _fingertip_trajectory(args: argparse.Namespace, console) -> int:
@@ -75,7 +146,7 @@ def _fingertip_trajectory(args: argparse.Namespace, console) -> int:
         )  # fmt: skip
         plot_fingertip_trajectories(motions, args.out, joint, args.start, args.frames)
     except (FileNotFoundError, KeyError, ValueError) as error:
-        console.print(f"[red]error:[/red] {error}", highlight=False)
+        console.print(f"[red]error:[/red] {error}", highlight=False, soft_wrap=True)
         return 2
     for label, positions in motions.items():
         tip = (
@@ -97,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     console = Console()
     if args.command == "fingertip-trajectory":
         return _fingertip_trajectory(args, console)
+    if args.command == "fgd-ruler":
+        return _fgd_ruler(args, console)
     try:
         result, csv_path, png_path = run_error_accumulation(
             out_dir=args.out,
@@ -109,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
         )
     except (FileNotFoundError, KeyError, ValueError) as error:
-        console.print(f"[red]error:[/red] {error}", highlight=False)
+        console.print(f"[red]error:[/red] {error}", highlight=False, soft_wrap=True)
         return 2
     table = Table(title=f"error vs depth ({result.source}, {result.noise_deg:g} deg noise)")
     for column in ("depth", "joints", "local (mm)", "global (mm)", "local (deg)", "global (deg)"):

@@ -1,6 +1,7 @@
 """``globaldiff-data``: make and check corpora.
 
-globaldiff-data synthetic --out DIR [--speakers N] [--minutes M] [--seed S] [--overwrite]
+globaldiff-data synthetic --out DIR [--speakers N] [--minutes M] [--eval-minutes E|none] [--seed S]
+                          [--overwrite]
 globaldiff-data inspect ROOT [--speakers all|2|2,4] [--window 60] [--stride 20] [--json]
 """
 
@@ -25,6 +26,17 @@ def _speakers(text: str) -> str | list[int]:
         ) from None
 
 
+def _eval_minutes(text: str) -> float | None:
+    if text.lower() == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"eval-minutes must be a number or 'none', got {text!r}"
+        ) from None
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="globaldiff-data", description="Make and check BEAT2-layout corpora."
@@ -36,7 +48,19 @@ def _parser() -> argparse.ArgumentParser:
     syn.add_argument("--out", type=Path, required=True, help="corpus root to create")
     syn.add_argument("--speakers", type=int, default=4)
     syn.add_argument(
-        "--minutes", type=float, default=6.0, help="total duration of all recordings (default 6)"
+        "--minutes",
+        type=float,
+        default=6.0,
+        help="duration the train / val / test plan is made for (default 6); with --eval-minutes, "
+        "train and additional keep what it gives them",
+    )
+    syn.add_argument(
+        "--eval-minutes",
+        type=_eval_minutes,
+        default=4.0,
+        help="minutes of val and of test each, over all speakers, in recordings of at most about "
+        "30 s (default 4, as the built-in corpus of conf/data/synthetic.yaml); 'none': 15 %% of "
+        "each speaker's time",
     )
     syn.add_argument("--seed", type=int, default=0)
     syn.add_argument("--overwrite", action="store_true", help="replace an existing corpus at --out")
@@ -112,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                 minutes=args.minutes,
                 seed=args.seed,
                 overwrite=args.overwrite,
+                eval_minutes=args.eval_minutes,
             )
             console.print(f"wrote a synthetic BEAT2 corpus to {root}")
             return 0

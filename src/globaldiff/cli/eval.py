@@ -1,9 +1,12 @@
-"""``globaldiff-eval``: evaluate a generator checkpoint on whole recordings of a split.
+"""``globaldiff-eval``: score motion on whole recordings of a split.
 
-    globaldiff-eval ckpt_path=C evaluator_ckpt_path=E split=val|test [trainer=ddp_sim]
+    globaldiff-eval ckpt_path=C split=val|test [evaluator_ckpt_path=E|auto|null] [trainer=ddp_sim]
+    globaldiff-eval pred_dir=D split=test [data=beat2_speaker2 data.root=...] [evaluator_ckpt_path=...]
 
-Prints a table and writes ``metrics.json`` in the run directory. :func:`evaluate` is the plain
-function behind it.
+The first generates every recording with a generator checkpoint; the second scores BEAT2 npz
+files written by any method (EMAGE's, the official GlobalDiff's, this project's). Both print a
+table and write ``metrics.json`` (every metric with its 95% interval) in the run directory, with
+the ``metrics`` group's protocol. :func:`evaluate` is the plain function behind it.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from .train import CONFIG_DIR
 
@@ -21,71 +24,132 @@ log = logging.getLogger(__name__)
 
 __all__ = ["evaluate", "main", "print_results", "results_markdown"]
 
+USAGE = (
+    "globaldiff-eval ckpt_path=<run>/checkpoints/last.ckpt split=val, or "
+    "globaldiff-eval pred_dir=<folder of BEAT2 npz files> split=test"
+)
+
+
+def _evaluator_path(cfg: DictConfig) -> str | None:
+    """``evaluator_ckpt_path``: a path, ``null``, or ``auto`` (the cached evaluator of this
+    corpus, found or built exactly as ``globaldiff-train`` would)."""
+    spec = cfg.get("evaluator_ckpt_path")
+    if spec in (None, "", "null"):
+        return None
+    if spec != "auto":
+        return str(spec)
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import open_dict
+
+    from ..pretrained import pretrained_checkpoint
+    from .train import load_config
+
+    if GlobalHydra.instance().is_initialized():
+        # Inside this Hydra app: compose the training config with the same search path, leaving
+        # the app's own Hydra state (run directory, logging) as it is.
+        from hydra import compose
+
+        train_cfg = compose("train")
+    else:
+        train_cfg = load_config([])
+    with open_dict(train_cfg):
+        for key in ("paths", "data", "audio", "model", "pretrain", "trainer"):
+            train_cfg[key] = cfg[key]
+        train_cfg.run_dir = cfg.run_dir
+    return str(pretrained_checkpoint(train_cfg, "evaluator"))
+
+
+def _check_request(cfg: DictConfig) -> None:
+    given = [key for key in ("ckpt_path", "pred_dir") if cfg.get(key) not in (None, "")]
+    if not given:
+        raise ValueError(f"give ckpt_path= or pred_dir= (what to score), e.g. {USAGE}")
+    if len(given) == 2:
+        raise ValueError(f"give ckpt_path= or pred_dir=, not both, e.g. {USAGE}")
+    if cfg.split not in ("val", "test"):
+        raise ValueError(f"split must be val or test, got {cfg.split!r}")
+    if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
+        raise FileNotFoundError(f"generator checkpoint not found: {cfg.ckpt_path} (ckpt_path=)")
+
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
-    """Evaluate ``cfg.ckpt_path`` on ``cfg.split``; returns the metrics (also in ``metrics.json``)."""
+    """Score ``cfg.ckpt_path`` (a generator) or ``cfg.pred_dir`` (motion files) on ``cfg.split``;
+    returns the metrics (also in ``metrics.json``)."""
+    import json
+
     import lightning as L
     from hydra.utils import instantiate
 
-    from ..lightning import GlobalDiffModule
-    from ..lightning.evaluation import EvaluationRun, load_mean_speed
-    from ..lightning.evaluator_module import EvaluatorModule
+    from ..evaluation import MetricSettings, resolve_mean_speed, score_motion_files
+    from ..lightning.evaluation import load_evaluator, mean_pose_frame
+    from ..representation import MotionRepresentation
+    from ..utils.io import atomic_output
 
-    for key, what in (("ckpt_path", "generator"), ("evaluator_ckpt_path", "FGD evaluator")):
-        if not Path(cfg[key]).is_file():
-            raise FileNotFoundError(f"{what} checkpoint not found: {cfg[key]} ({key}=)")
-    if cfg.split not in ("val", "test"):
-        raise ValueError(f"split must be val or test, got {cfg.split!r}")
+    _check_request(cfg)
     L.seed_everything(cfg.seed, workers=True)
-    generator = GlobalDiffModule.load_from_checkpoint(cfg.ckpt_path, map_location="cpu")
-    evaluator = EvaluatorModule.load_from_checkpoint(cfg.evaluator_ckpt_path, map_location="cpu")
+    generator = None
+    if cfg.get("ckpt_path"):
+        from ..lightning import GlobalDiffModule
+
+        generator = GlobalDiffModule.load_from_checkpoint(cfg.ckpt_path, map_location="cpu")
+        representation = generator.representation
+    else:
+        representation = MotionRepresentation("global")
+    evaluator_path = _evaluator_path(cfg)
+    evaluator = load_evaluator(evaluator_path)
+    if evaluator is None:
+        log.warning("no FGD evaluator (evaluator_ckpt_path=null): FGD is null, the rest is scored")
     audio = instantiate(cfg.audio)
-    data = instantiate(cfg.data, representation=generator.representation.kind, audio=audio)
+    data = instantiate(cfg.data, representation=representation.kind, audio=audio)
     data.prepare_data()
     data.setup("test")
     recordings = data.recordings(cfg.split)[: cfg.max_sequences]
+    settings = MetricSettings.from_config(cfg.metrics)
+    mean_speed, speed_source = resolve_mean_speed(settings.mean_speed, data, representation)
     out_path = Path(cfg.run_dir) / "metrics.json"
-    run = EvaluationRun(
-        generator, evaluator, recordings, out_path, seed=cfg.seed, steps=cfg.steps,
-        precision=str(cfg.precision), mean_speed=load_mean_speed(cfg.mean_speed_path),
-        face_model_path=cfg.get("face_model_path"),
+    extra = {
+        "split": cfg.split,
+        "evaluator": evaluator_path,
+        "evaluator_validation": None if evaluator is None else evaluator.validation_summary,
+        "mean_speed": speed_source,
+    }
+    if generator is not None:
+        from ..lightning.evaluation import EvaluationRun
+
+        run = EvaluationRun(
+            generator, evaluator, recordings, out_path, mean_speed, settings, seed=cfg.seed,
+            steps=cfg.steps, precision=str(cfg.precision),
+            extra={**extra, "ckpt_path": str(cfg.ckpt_path)},
+        )  # fmt: skip
+        trainer = instantiate(
+            cfg.trainer,
+            logger=False,
+            enable_checkpointing=False,
+            use_distributed_sampler=False,
+            default_root_dir=cfg.run_dir,
+        )
+        trainer.test(run, verbose=False)
+        results = run.results
+        if trainer.global_rank == 0:
+            print_results(results)
+        return results
+    # Motion files: one process; the baselines that the data allows.
+    baselines = ["ground_truth"]
+    if len(recordings) > 1:
+        baselines.append("random_clip")
+    mean_pose = None
+    if data.cache.meta.get("stats_split", "train") == "train":
+        baselines.append("mean_pose")
+        mean_pose = mean_pose_frame(data.stats["motion_mean"])
+    evaluation = settings.build(evaluator, mean_speed, baselines=baselines)
+    scored = score_motion_files(
+        cfg.pred_dir, recordings, representation, evaluation, mean_pose,
+        min_coverage=float(cfg.min_coverage),
     )  # fmt: skip
-    trainer = instantiate(
-        cfg.trainer,
-        logger=False,
-        enable_checkpointing=False,
-        use_distributed_sampler=False,
-        default_root_dir=cfg.run_dir,
-    )
-    trainer.test(run, verbose=False)
-    results = dict(run.results, split=cfg.split, ckpt_path=str(cfg.ckpt_path))
-    if trainer.global_rank == 0:
-        print_results(results)
+    results = {**evaluation.compute(), **extra, **scored, "pred_dir": str(cfg.pred_dir)}
+    with atomic_output(out_path) as tmp:
+        tmp.write_text(json.dumps(results, indent=2, sort_keys=True))
+    print_results(results)
     return results
-
-
-def print_results(results: dict[str, Any]) -> None:
-    """The paper's table layout: the model, ground truth and the baselines side by side."""
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(
-        title=f"{results.get('split', '')}: {results['num_sequences']} sequences, {results['num_frames']} frames"
-    )
-    for column in ("", "FGD", "BeatAlign", "Diversity", "face MSE", "face LVD"):
-        table.add_column(column, justify="right")
-    for label, prefix in (
-        ("model", ""),
-        ("ground truth", "gt_"),
-        ("random clip", "random_clip_"),
-        ("mean pose", "mean_pose_"),
-    ):
-        cells = [
-            results.get(f"{prefix}{key}")
-            for key in ("fgd", "beat_align", "diversity", "face_mse", "face_lvd")
-        ]
-        table.add_row(label, *("-" if v is None else f"{v:.4f}" for v in cells))
-    Console().print(table)
 
 
 _ROWS = (
@@ -94,28 +158,98 @@ _ROWS = (
     ("random clip", "random_clip_"),
     ("mean pose", "mean_pose_"),
 )
-_COLUMNS = ("fgd", "beat_align", "diversity", "face_mse", "face_lvd")
+_COLUMNS = (
+    ("fgd", "FGD ↓"),
+    ("beat_align", "BeatAlign ↑"),
+    ("diversity", "Diversity ↑"),
+    ("jitter", "Jitter (m/s²)"),
+    ("fingertip_jitter", "Fingertip jitter"),
+    ("face_mse", "face MSE ↓"),
+    ("face_lvd", "face LVD ↓"),
+)
+
+
+def _cell(results: dict[str, Any], key: str, markdown: bool = False) -> str:
+    value = results.get(key)
+    if value is None:
+        return "-"
+    ci = results.get(f"{key}_ci")
+    if not ci:
+        return f"{value:.4f}"
+    return f"{value:.4f} [{ci[0]:.4f}, {ci[1]:.4f}]"
+
+
+def _title(results: dict[str, Any]) -> str:
+    sequences, frames = (int(results.get(k) or 0) for k in ("num_sequences", "num_frames"))
+    parts = [f"{results.get('split', '')}: {sequences} sequences, {frames} frames"]
+    if results.get("fgd_rows") is not None:
+        parts.append(f"{results['fgd_rows']} FGD rows")
+    if results.get("protocol"):
+        parts.append(f"protocol {results['protocol']}")
+    return ", ".join(parts)
+
+
+def _rows(results: dict[str, Any]):
+    for label, prefix in _ROWS:
+        if prefix and not any(f"{prefix}{key}" in results for key, _ in _COLUMNS):
+            continue
+        yield label, [_cell(results, f"{prefix}{key}") for key, _ in _COLUMNS]
+
+
+def _note(results: dict[str, Any]) -> str:
+    info = results.get("interval") or {}
+    if not info:
+        return ""
+    confidence = round(100 * float(info.get("confidence", 0.95)))
+    return (
+        f"[lo, hi]: {confidence}% intervals, {info.get('method', 'jackknife')} over "
+        f"{info.get('blocks')} {info.get('unit', 'blocks')} (FGD: {info.get('fgd_method', 'jackknife')})"
+    )
+
+
+def print_results(results: dict[str, Any]) -> None:
+    """The results as a table: one row per metric, one column per source (the model, ground
+    truth and the baselines), each value with its 95% interval."""
+    from rich.console import Console
+    from rich.table import Table
+
+    sources = [
+        (label, prefix)
+        for label, prefix in _ROWS
+        if not prefix or any(f"{prefix}{key}" in results for key, _ in _COLUMNS)
+    ]
+    table = Table(title=_title(results), caption=_note(results) or None)
+    table.add_column("", no_wrap=True)
+    for label, _ in sources:
+        table.add_column(label, justify="right", no_wrap=True)
+    for key, name in _COLUMNS:
+        if not any(f"{prefix}{key}" in results for _, prefix in sources):
+            continue
+        table.add_row(name, *(_cell(results, f"{prefix}{key}") for _, prefix in sources))
+    # Wide enough for every cell on one line, whatever the terminal (logs, CI, notebooks).
+    Console(width=max(120, 24 + 32 * len(sources))).print(table)
 
 
 def results_markdown(results: dict[str, Any], split: str = "") -> str:
     """The table of :func:`print_results` as Markdown."""
-    sequences, frames = (int(results.get(k, 0)) for k in ("num_sequences", "num_frames"))
     lines = [
-        f"### {split}: {sequences} sequences, {frames} frames",
+        f"### {_title({**results, 'split': split or results.get('split', '')})}",
         "",
-        "| | FGD ↓ | BeatAlign ↑ | Diversity ↑ | face MSE ↓ | face LVD ↓ |",
-        "|---|---|---|---|---|---|",
+        "| | " + " | ".join(name for _, name in _COLUMNS) + " |",
+        "|---|" + "---|" * len(_COLUMNS),
     ]
-    for label, prefix in _ROWS:
-        cells = [results.get(f"{prefix}{key}") for key in _COLUMNS]
-        lines.append(
-            f"| {label} | " + " | ".join("-" if v is None else f"{v:.4f}" for v in cells) + " |"
-        )
+    for label, cells in _rows(results):
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    note = _note(results)
+    if note:
+        lines += ["", note]
     return "\n".join(lines) + "\n"
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="eval")
 def main(cfg: DictConfig) -> None:
+    if cfg.get("print_config"):
+        log.info("\n%s", OmegaConf.to_yaml(cfg))
     try:
         evaluate(cfg)
     except (FileNotFoundError, ValueError) as error:

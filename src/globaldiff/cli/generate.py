@@ -30,6 +30,7 @@ def generate(cfg: DictConfig) -> dict[str, Any]:
 
     from ..generation import SpeechToMotion, find_audio_files
 
+    _check_required(cfg)
     if cfg.get("print_config"):
         print(OmegaConf.to_yaml(cfg))
     files = find_audio_files(cfg.speech_path)
@@ -48,6 +49,22 @@ def generate(cfg: DictConfig) -> dict[str, Any]:
     for path, reason in skipped:
         log.warning("skipped %s: %s", path, reason)
     return {"outputs": outputs, "skipped": skipped}
+
+
+USAGE = "globaldiff-generate ckpt_path=<run>/checkpoints/last.ckpt audio=speech.wav speaker=2"
+# The keys a user must give, and what each one is, by the name used on the command line.
+_REQUIRED = (
+    ("ckpt_path", "ckpt_path", "a generator checkpoint"),
+    ("speech_path", "audio", "a speech file or folder"),
+    ("speaker", "speaker", "a training speaker id"),
+)
+
+
+def _check_required(cfg: DictConfig) -> None:
+    """One line naming the first missing key, with an example command (not an OmegaConf trace)."""
+    for key, flag, what in _REQUIRED:
+        if OmegaConf.is_missing(cfg, key) or cfg.get(key) in (None, ""):
+            raise ValueError(f"missing {flag}= ({what}), e.g. {USAGE}")
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="generate")

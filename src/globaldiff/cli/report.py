@@ -3,9 +3,10 @@
     globaldiff-report MULTIRUN_DIR [--split test|val] [--out DIR]
 
 Reads every ``<job>/results.json`` below MULTIRUN_DIR, groups the jobs by configuration (ignoring
-the seed), prints the table (mean ± std over seeds) and writes ``ablation.md``, ``ablation.csv``
-and ``ablation.png`` to MULTIRUN_DIR (or --out). :func:`globaldiff.report.write_report` is the
-plain function behind it.
+the seed), prints the table (mean ± 95% interval over seeds, the best row in bold, † / ≈ where a
+difference from the row above / the best row is not significant; the legend says exactly how) and
+writes ``ablation.md``, ``ablation.csv`` and ``ablation.png`` to MULTIRUN_DIR (or --out).
+:func:`globaldiff.report.write_report` is the plain function behind it.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     from rich.markup import escape
     from rich.table import Table
 
-    from ..report import METRICS, best_model_rows, build_report, format_cell
+    from ..report import build_report, table_cells
 
     console = Console()
     try:
@@ -52,21 +53,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     table = Table(title=escape(report.title))
     table.add_column("method")
-    for _, name, _ in METRICS:
+    metrics, cells = table_cells(report.rows)
+    for _, name, _ in metrics:
         table.add_column(name, justify="right")
     table.add_column("seeds", justify="right")
-    best = best_model_rows(report.rows)
     kinds = [row["kind"] for row in report.rows]
-    for i, row in enumerate(report.rows):
+    for i, (row, row_cells) in enumerate(zip(report.rows, cells, strict=True)):
         method = escape(row["method"])
-        cells = [f"[italic]{method}[/italic]" if row["kind"] == "baseline" else method]
-        for key, _, _ in METRICS:
-            cell = format_cell(row.get(key))
-            cells.append(f"[bold]{cell}[/bold]" if i in best[key] else cell)
-        cells.append(str(row["seeds"]))
+        line = [f"[italic]{method}[/italic]" if row["kind"] == "baseline" else method]
+        for text, bold, marks in row_cells:
+            text = f"[bold]{escape(text)}[/bold]" if bold else escape(text)
+            line.append(f"{text} {marks}" if marks else text)
+        line.append(str(row["seeds"]))
         # a rule between the baselines and the model rows
-        table.add_row(*cells, end_section=kinds[i : i + 2] == ["baseline", "model"])
+        table.add_row(*line, end_section=kinds[i : i + 2] == ["baseline", "model"])
     console.print(table)
+    for line in report.legend:
+        console.print(f"legend: {escape(line)}", highlight=False)
     for note in report.notes:
         console.print(f"note: {escape(note)}", highlight=False)
     console.print("wrote " + ", ".join(escape(str(p)) for p in paths.values()), highlight=False)

@@ -138,6 +138,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     )
     module = build_module(cfg, audio.dim)
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
+    stopping = cfg.task.get("early_stopping")
+    if stopping:  # the task trains to a plateau of its monitored validation metric
+        from lightning.pytorch.callbacks import EarlyStopping
+
+        callbacks.append(EarlyStopping(monitor=cfg.task.monitor, mode="min", **stopping))
     loggers = [instantiate(c) for c in (cfg.get("logger") or {}).values() if c is not None]
     trainer = instantiate(
         cfg.trainer, callbacks=callbacks, logger=loggers or False, default_root_dir=str(run_dir)
@@ -172,7 +177,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         if cfg.task.get("evaluate_splits"):
             results = _evaluate_after_training(cfg, generator, data, run_dir, best or last)
             for split, values in results.items():
-                metrics |= {f"{split}/{k}": v for k, v in values.items()}
+                metrics |= {
+                    f"{split}/{k}": float(v)
+                    for k, v in values.items()
+                    if isinstance(v, int | float) and not isinstance(v, bool)
+                }
         if cfg.task.get("render_clip"):
             from ..lightning.media import render_comparison
 
@@ -192,11 +201,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 def _evaluate_after_training(
     cfg: DictConfig, generator, data, run_dir: Path, checkpoint: str | None
 ) -> dict[str, dict[str, float]]:
-    """Evaluate ``task.evaluate_splits``; write ``results.json`` and ``results.md``."""
+    """Evaluate ``task.evaluate_splits`` with the ``metrics`` settings; write ``results.json`` and
+    ``results.md``."""
     import json
 
-    from ..lightning.evaluation import evaluate_split, load_mean_speed, training_mean_speed
-    from ..lightning.evaluator_module import EvaluatorModule
+    from ..evaluation import MetricSettings, resolve_mean_speed
+    from ..lightning.evaluation import evaluate_split, load_evaluator
     from ..utils.io import atomic_output
     from .eval import print_results, results_markdown
 
@@ -205,21 +215,18 @@ def _evaluate_after_training(
             "task.evaluate_splits needs the FGD evaluator: set evaluator_ckpt_path=auto (the "
             "default) or a checkpoint of globaldiff-train task=evaluator"
         )
-    evaluator = EvaluatorModule.load_from_checkpoint(cfg.evaluator_ckpt_path, map_location="cpu")
-    # BeatAlign's speed normaliser: BEAT2's file when configured, else the training split's own.
-    speed_path = (cfg.get("callbacks") or {}).get("evaluation", {}).get("mean_speed_path")
-    if speed_path:
-        mean_speed, speed_source = load_mean_speed(speed_path), str(speed_path)
-    else:
-        mean_speed = training_mean_speed(data.recordings("train"), generator.representation)
-        speed_source = "training split"
+    evaluator = load_evaluator(cfg.evaluator_ckpt_path)
+    settings = MetricSettings.from_config(cfg.get("metrics"))
+    mean_speed, speed_source = resolve_mean_speed(
+        settings.mean_speed, data, generator.representation
+    )
     results = {}
     for split in cfg.task.evaluate_splits:
         if split not in data.cache.splits:
             log.warning("no %s split in this data: not evaluated", split)
             continue
         results[split] = evaluate_split(
-            generator, evaluator, data.recordings(split), seed=cfg.seed, mean_speed=mean_speed
+            generator, evaluator, data.recordings(split), mean_speed, settings, seed=cfg.seed
         )
         print_results({**results[split], "split": split})
     ablation = cfg.get("ablation") or {}
@@ -237,6 +244,8 @@ def _evaluate_after_training(
         "run_dir": str(run_dir),
         "checkpoint": checkpoint,
         "evaluator": str(cfg.evaluator_ckpt_path),
+        "evaluator_validation": evaluator.validation_summary,
+        "protocol": settings.protocol,
         "mean_speed": speed_source,
         "splits": results,
     }

@@ -3,7 +3,9 @@
 Preprocessing turns each recording into frame-aligned arrays once: motion in the configured
 representation ``(T, 333)``, expressions ``(T, 100)`` and audio features ``(T, F)``. Recordings of a
 split are concatenated into one ``.npy`` per field, so a window is a slice of a memory map and
-DataLoader workers share pages instead of copies.
+DataLoader workers share pages instead of copies. Per recording it also keeps the rest joints and
+the recording's SMPL-X ``betas`` (for the face metrics on SMPL-X vertices, which take the
+ground-truth recording's own body shape).
 
 Layout of one cache entry ``{cache_dir}/{key}/``::
 
@@ -11,12 +13,15 @@ Layout of one cache entry ``{cache_dir}/{key}/``::
     stats.npz            per-channel mean / std of motion, audio, expressions over *train* only
     {split}/motion.npy   (N, 333) float32      {split}/expressions.npy (N, 100) float32
     {split}/audio.npy    (N, F) float32        {split}/rest_joints.npy (R, 55, 3) float32
+    {split}/betas.npy    (R, 300) float32      each recording's npz ``betas``, padded/cut to 300
 
-The key is a hash of everything that changes the arrays: representation, frame rate, audio
-encoder and its settings, rest-joint source, and each file's size and modification time. Window
-length, stride and augmentation are applied when reading and do not key the cache. An entry is
-built in a temporary folder and renamed into place when complete, so an interrupted run leaves
-no partial cache behind: the next run rebuilds it.
+``N`` is the split's total frame count and ``R`` its number of recordings. The key is a hash of
+everything that changes the arrays: the cache format version (:data:`CACHE_VERSION`, bumped
+whenever the layout changes, so entries written by older code are rebuilt, never read),
+representation, frame rate, audio encoder and its settings, rest-joint source, and each file's
+size and modification time. Window length, stride and augmentation are applied when reading and
+do not key the cache. An entry is built in a temporary folder and renamed into place when
+complete, so an interrupted run leaves no partial cache behind: the next run rebuilds it.
 """
 
 from __future__ import annotations
@@ -45,8 +50,10 @@ __all__ = [
     "cache_key",
 ]
 
-CACHE_VERSION = 1
+# The layout's version, part of the key. 2: adds {split}/betas.npy.
+CACHE_VERSION = 2
 _FIELDS = ("motion", "expressions", "audio")
+_NUM_BETAS = 300  # SMPL-X 2020 shape components, as BEAT2 stores them
 
 
 @dataclass(frozen=True)
@@ -68,6 +75,7 @@ class SplitArrays:
     expressions: np.ndarray  # (N, 100)
     audio: np.ndarray  # (N, F)
     rest_joints: np.ndarray  # (R, 55, 3), one per recording
+    betas: np.ndarray  # (R, 300), one per recording
     recordings: tuple[RecordingIndex, ...]
 
     @property
@@ -76,7 +84,8 @@ class SplitArrays:
 
     def recording(self, index: int) -> dict[str, Any]:
         """A whole recording as tensors (copies): motion ``(T, 333)``, expressions ``(T, 100)``,
-        audio ``(T, F)``, rest_joints ``(55, 3)``, speaker, id and wav path."""
+        audio ``(T, F)``, rest_joints ``(55, 3)``, betas ``(300,)`` (the recording's SMPL-X
+        shape), speaker, id and wav path."""
         info = self.recordings[index]
         rows = slice(info.start, info.start + info.length)
         return {
@@ -87,6 +96,7 @@ class SplitArrays:
             "expressions": torch.from_numpy(np.array(self.expressions[rows])),
             "audio": torch.from_numpy(np.array(self.audio[rows])),
             "rest_joints": torch.from_numpy(np.array(self.rest_joints[index])),
+            "betas": torch.from_numpy(np.array(self.betas[index])),
         }
 
 
@@ -99,6 +109,13 @@ class MotionCache:
         if not meta_path.is_file():
             raise FileNotFoundError(f"no preprocessed cache at {self.path} (meta.json missing)")
         self.meta = json.loads(meta_path.read_text())
+        version = self.meta.get("config", {}).get("version")
+        if version != CACHE_VERSION:
+            raise ValueError(
+                f"the cache at {self.path} has format version {version}, this code reads version "
+                f"{CACHE_VERSION}: delete it and preprocess again (build_cache writes new entries "
+                "under a new key and never reads old ones)"
+            )
         with np.load(self.path / "stats.npz") as stats:
             self.stats = {k: stats[k] for k in stats.files}
 
@@ -119,6 +136,7 @@ class MotionCache:
         arrays = {field: np.load(folder / f"{field}.npy", mmap_mode="r") for field in _FIELDS}
         return SplitArrays(
             rest_joints=np.load(folder / "rest_joints.npy"),
+            betas=np.load(folder / "betas.npy"),
             recordings=tuple(RecordingIndex(**r) for r in self.meta["splits"][name]),
             **arrays,
         )
@@ -241,7 +259,7 @@ def _write_splits(
             )
             for field, dim in dims.items()
         }
-        rest, rows, row = [], [], 0
+        rest, betas, rows, row = [], [], [], 0
         for entry, _ in members:
             recording = load_recording(entry, **load)
             frames = recording.num_frames
@@ -257,6 +275,7 @@ def _write_splits(
             out["expressions"][row : row + frames] = recording.motion.expressions
             out["audio"][row : row + frames] = audio_encoder(recording.audio, frames)
             rest.append(rest_of(entry.speaker, entry))
+            betas.append(_padded_betas(recording.motion.betas))
             rows.append(
                 asdict(RecordingIndex(entry.id, entry.speaker, row, frames, str(entry.wav)))
             )
@@ -265,9 +284,18 @@ def _write_splits(
         for array in out.values():
             array.flush()
         np.save(folder / "rest_joints.npy", np.stack(rest).astype(np.float32))
+        np.save(folder / "betas.npy", np.stack(betas))
         index[split] = rows
     bar.close()
     return index
+
+
+def _padded_betas(betas: np.ndarray) -> np.ndarray:
+    """One recording's betas as ``(300,)`` float32: zero-padded, or truncated past 300."""
+    betas = np.asarray(betas, dtype=np.float32).reshape(-1)[:_NUM_BETAS]
+    full = np.zeros(_NUM_BETAS, dtype=np.float32)
+    full[: len(betas)] = betas
+    return full
 
 
 def _statistics(folder: Path) -> dict[str, np.ndarray]:

@@ -1,9 +1,10 @@
 """The LightningDataModule: corpus -> checked recordings -> cache -> windows -> batches.
 
-With ``root=None`` it uses the built-in synthetic corpus (written under ``cache_dir`` on first use),
-so training runs offline out of the box. Under DDP, Lightning calls ``prepare_data`` on one process
-per node (corpus generation and preprocessing happen there once) and swaps the training sampler for
-a ``DistributedSampler``, so each process sees its own shard of the windows.
+With ``root=None`` it uses the built-in synthetic corpus (written under ``cache_dir`` on first use,
+in a folder named by the generator's version and the corpus arguments), so training runs offline
+out of the box. Under DDP, Lightning calls ``prepare_data`` on one process per node (corpus
+generation and preprocessing happen there once) and swaps the training sampler for a
+``DistributedSampler``, so each process sees its own shard of the windows.
 """
 
 from __future__ import annotations
@@ -38,7 +39,9 @@ class Beat2DataModule(L.LightningDataModule):
     Args:
         root: BEAT2 corpus root (``.../beat_english_v2.0.0``); ``None`` = built-in synthetic corpus.
         cache_dir: where preprocessed caches (and the synthetic corpus) live.
-        synthetic: ``{"speakers", "minutes", "seed"}`` of the synthetic corpus when ``root`` is None.
+        synthetic: ``{"speakers", "minutes", "eval_minutes", "seed"}`` of the synthetic corpus when
+            ``root`` is None (see :func:`~globaldiff.data.synthetic.write_synthetic_beat2`);
+            missing keys default to 4 speakers, 6 minutes, 4 eval minutes, seed 0.
         speakers: ``"all"``, one speaker id, or a list of ids.
         use_additional: add the recordings typed ``additional`` to training.
         representation: ``"global"`` or ``"local"`` rotations.
@@ -80,7 +83,9 @@ class Beat2DataModule(L.LightningDataModule):
         super().__init__()
         self.root = Path(root) if root is not None else None
         self.cache_dir = Path(cache_dir)
-        self.synthetic = {"speakers": 4, "minutes": 6.0, "seed": 0, **(synthetic or {})}
+        self.synthetic = {
+            "speakers": 4, "minutes": 6.0, "eval_minutes": 4.0, "seed": 0, **(synthetic or {})
+        }  # fmt: skip
         self.speakers, self.use_additional = speakers, use_additional
         self.representation = MotionRepresentation(representation)
         self.audio = audio if audio is not None else LibrosaFeatures(fps=fps)
@@ -102,14 +107,26 @@ class Beat2DataModule(L.LightningDataModule):
     # ------------------------------------------------------------------ corpus and cache
     @property
     def corpus_root(self) -> Path:
+        """``root``, or the synthetic corpus' folder under ``cache_dir/synthetic``.
+
+        The folder name holds the generator's version
+        (:data:`~globaldiff.data.synthetic.SYNTHETIC_CORPUS_VERSION`) and every argument of the
+        corpus, e.g. ``v2_4spk_6min_eval4min_seed0`` (no ``eval`` part when ``eval_minutes`` is
+        None), so a corpus written by another generator version or with other arguments is never
+        reused.
+        """
         if self.root is not None:
             return self.root
+        from .synthetic import SYNTHETIC_CORPUS_VERSION
+
         s = self.synthetic
-        return (
-            self.cache_dir
-            / "synthetic"
-            / f"{s['speakers']}spk_{float(s['minutes']):g}min_seed{s['seed']}"
+        eval_minutes = s.get("eval_minutes")
+        evaluation = "" if eval_minutes is None else f"_eval{float(eval_minutes):g}min"
+        name = (
+            f"v{SYNTHETIC_CORPUS_VERSION}_{s['speakers']}spk_{float(s['minutes']):g}min"
+            f"{evaluation}_seed{s['seed']}"
         )
+        return self.cache_dir / "synthetic" / name
 
     def _ensure_corpus(self) -> Path:
         root = self.corpus_root
@@ -117,9 +134,11 @@ class Beat2DataModule(L.LightningDataModule):
             from .synthetic import write_synthetic_beat2
 
             log.info("writing the built-in synthetic corpus to %s", root)
+            eval_minutes = self.synthetic.get("eval_minutes")
             write_synthetic_beat2(
                 root, speakers=int(self.synthetic["speakers"]), minutes=float(self.synthetic["minutes"]),
                 seed=int(self.synthetic["seed"]), progress=self.progress,
+                eval_minutes=None if eval_minutes is None else float(eval_minutes),
             )  # fmt: skip
         return root
 

@@ -21,8 +21,10 @@ Each speaker ``s`` draws a :class:`SpeakerStyle` from the generator seeded by ``
 pitch, syllable rate, loudness, stress rate, body height, rest posture, gesture amplitude, rhythm
 (which onsets get a gesture), handedness and preferred gesture direction, nod strength and face
 weights. Pitch, handedness, amplitude and height are spread over the speakers on purpose, so that
-even two speakers differ clearly. Each recording ``(s, k)`` then runs two stages, each with its own
-generator seeded by ``(seed, s, k, stage)``:
+even two speakers differ clearly. A second generator, also seeded by the speaker, gives their
+standing posture: stance width, toe-out, knee bend, weight-shift and finger-synergy amplitudes,
+and a small rest offset for every joint. Each recording ``(s, k)`` then runs two
+stages, with generators seeded by ``(seed, s, k, stage)``:
 
 1. **Speech script and audio.** Phrases of 3-12 syllables separated by 0.2-0.8 s pauses. Syllables
    come at the speaker's rate (3-6 per second, jittered); some are stressed (louder, higher). A
@@ -35,7 +37,8 @@ generator seeded by ``(seed, s, k, stage)``:
 
    - a natural standing pose: arms lowered from SMPL-X's T-pose (shoulders about z by -/+ 1.2
      rad), elbows slightly bent so the hands rest beside and in front of the hips, fingers slightly
-     curled; idle breathing and slow sway on spine, neck and head; the root nearly still;
+     curled, feet a little apart and turned out, knees a little bent; idle breathing and slow sway
+     on spine, neck and head; the root nearly still;
    - beat gestures: a subset of syllable onsets gets an arm stroke, a Gaussian bump (sd
      0.11-0.15 s) in shoulder flexion, shoulder abduction and elbow flexion (plus wrist flick,
      finger opening and spread, shoulder shrug) *centred on the syllable start*. The hand moves
@@ -55,8 +58,31 @@ generator seeded by ``(seed, s, k, stage)``:
    - the jaw (rotation about x) opens with the audio envelope, and the first 10 FLAME expression
      coefficients follow the same envelope with per-speaker weights (the other 90 are small
      smooth noise), so the face is predictable from the audio;
-   - every angle track is clipped to a human range (elbows flex one way only, finger curl
-     0..1.5 rad) and then lightly smoothed, so the motion has no frame-to-frame jumps.
+   - the legs shift the weight slowly from one to the other (smooth noise, 1 s scale): the
+     unloaded knee bends (to at most 0.3 rad, about 0.2 in practice), its hip and ankle flex with
+     it by half as much each so the foot stays flat, and the loaded knee straightens (never past
+     straight); the hips turn against the pelvis' tilt, so the feet stay put while it moves;
+   - the fingers move in synergy, as real hands do: one slow curl component per hand (0.8 s
+     scale, 0.06-0.12 rad) curls all five fingers together, draws them together and turns the
+     thumb about its axis, on top of the stroke's opening and spread;
+   - micro-motion on every joint (its own generator, seeded by ``(seed, s, k, 3)``, so it adds to
+     the tracks above without changing them): each joint's rest offset (up to about 0.15 rad per
+     axis) and slow smooth noise of about 0.01-0.05 rad on each of its free axes (1 s scale on
+     the torso and arms, 0.5-1 s elsewhere), plus noise shared by the three segments of each
+     finger. "Free" leaves an axis to its own track where the joint has one: the elbow flexes
+     about y only (it gets a forearm twist about x and a carrying angle away from the body about
+     z), the jaw opens about x only (it moves a little side to side about y), the knee flexes with
+     the weight shift (it gets tibial rotation and a little varus/valgus). The pelvis' rest tilt
+     is undone by spine1 (as the lower back does), the spine's rest offsets zigzag (they sum to
+     zero) so the chest keeps its place, and the leg noise is mostly about the legs' own axes, so
+     the feet turn rather than slide. With rest offsets off the axes, even the diagonal 6D
+     channels vary at first order: no local rotation channel is constant (over the datamodule's
+     default corpus the smallest standard deviation of the 330 local 6D channels is 1.4e-3;
+     before this micro-motion 132 of them were below 1e-3, 104 exactly constant). The noise is
+     slow so that it does not move the hands' speed minima off the onsets;
+   - every angle track is clipped to a human range (elbows flex one way only, the curl of the
+     finger tracks 0..1.5 rad, knees never hyperextend) and then lightly smoothed, so the motion
+     has no frame-to-frame jumps.
 
    The root translation sways by about a centimetre; its height puts the lowest foot joint of
    the speaker's rest skeleton on the floor ``y = 0`` (as in the real data, trans y ~ 1.2-1.35 m).
@@ -65,11 +91,22 @@ Rest joints of speaker ``s`` are the built-in neutral SMPL-X rest joints scaled 
 the speaker's height factor (0.92-1.08). ``betas`` is a per-speaker code (10 small values, then
 zeros), *not* a fitted SMPL-X shape: the rest-joint table is the skeleton of record.
 
-Durations: the corpus is about ``minutes`` long. Each speaker's time splits 70 / 15 / 15 into
-train, val and test, each cut into recordings of at most 40 s, and speaker 1 has one extra
-recording typed ``additional``. The default (4 speakers, 6 minutes) gives two train recordings of
-about 30 s and val/test recordings of about 13 s per speaker; recordings are never shorter than
-6 s, and :func:`minimum_minutes` gives the smallest corpus for a speaker count.
+Durations: ``minutes`` is shared evenly by the speakers, speaker 1 counting for 1.15. Each
+speaker's time splits 70 / 15 / 15 into train, val and test, each cut into recordings of at most
+40 s (lengths jittered by +-10 %), and speaker 1 has one extra recording typed ``additional`` of
+15 %. The default (4 speakers, 6 minutes) gives every speaker two train recordings of about 30 s
+(239 s of train in all, plus 14 s of additional) and one val and one test recording of about 13 s
+(53 s and 51 s of val and test). With ``eval_minutes`` set, val and test instead get about
+``eval_minutes`` each, split evenly over the speakers and cut into recordings of at most about
+30 s (jittered by +-10 %, from a generator of their own), while train and additional keep exactly
+the recordings ``minutes`` gives them: with the datamodule's default ``eval_minutes=4``, every
+speaker has two val and two test recordings of 27-33 s, 239 s of val and 228 s of test in all
+(447 and 427 rows of 16 frames, for an FGD ruler), and the corpus is about 12.3 minutes long.
+Recordings are never shorter than 6 s; :func:`minimum_minutes` and :func:`minimum_eval_minutes`
+give the smallest ``minutes`` and ``eval_minutes`` for a speaker count.
+
+:data:`SYNTHETIC_CORPUS_VERSION` names the generator; it is raised with every change that alters the
+files written for the same arguments, and the datamodule puts it in the corpus' folder name.
 
 Everything is deterministic for a seed: the same arguments give byte-identical files (the npz
 archives carry a fixed timestamp and the WAV header has no time-stamped chunk).
@@ -85,27 +122,30 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 from scipy.ndimage import gaussian_filter1d
+from scipy.spatial.transform import Rotation
 from tqdm.auto import tqdm
 
-from ..kinematics import (
-    SMPLX_JOINT_NAMES,
-    SMPLX_NUM_JOINTS,
-    Skeleton,
-    axis_angle_to_matrix,
-    matrix_to_axis_angle,
-)
+from ..kinematics import SMPLX_JOINT_NAMES, SMPLX_NUM_JOINTS, Skeleton
 from ..utils import atomic_directory
 
 __all__ = [
+    "SYNTHETIC_CORPUS_VERSION",
     "SYNTHETIC_SPEAKER_NAMES",
     "SpeakerStyle",
+    "minimum_eval_minutes",
     "minimum_minutes",
     "speaker_rest_joints",
     "speaker_style",
     "write_synthetic_beat2",
 ]
+
+# Version of the generative model and of the corpus plan: raised with every change that alters the
+# files written for the same arguments, and part of the datamodule's corpus folder name, so that a
+# corpus written by an older generator is never reused by mistake. 2: micro-motion on every joint
+# (no constant local rotation channel), leg stance and weight shift, finger synergies, and
+# ``eval_minutes``.
+SYNTHETIC_CORPUS_VERSION = 2
 
 FPS = 30
 SAMPLE_RATE = 16000
@@ -115,6 +155,8 @@ _SAMPLES_PER_3_FRAMES = 1600
 MAX_SPEAKERS = 30
 MIN_RECORDING_SECONDS = 6.0
 MAX_RECORDING_SECONDS = 40.0
+# With ``eval_minutes``, val and test recordings are cut at about this length (before the jitter).
+EVAL_RECORDING_SECONDS = 30.0
 # Share of a speaker's time per split type (additional: speaker 1's extra recording).
 _SPLIT_SHARE = {"train": 0.7, "val": 0.15, "test": 0.15, "additional": 0.15}
 
@@ -156,6 +198,43 @@ _FINGERS = ("index", "middle", "pinky", "ring", "thumb")
 _FINGER_SPREAD = {"index": -1.0, "middle": 0.0, "ring": 0.7, "pinky": 1.4}
 _FOOT_JOINTS = (_J["left_ankle"], _J["right_ankle"], _J["left_foot"], _J["right_foot"])
 
+# Micro-motion: the small, slow motion real bodies make on every axis of every joint, so that no
+# local rotation channel is constant. Per joint group: the bound of a per-speaker rest offset and
+# the amplitude of slow smooth noise, each per local axis (x, y, z) in rad, and the noise's
+# smoothing sigma in s. A zero leaves an axis to the joint's own track: the pelvis has its own tilt,
+# the knee flexes (about x) with the weight shift, the elbow flexes about y only, the jaw opens
+# about x only. In the rest frame the arms, hands and fingers lie along x (so x is their twist) and
+# the legs along -y (so y is theirs). The noise on the legs is mostly about their own axis, which
+# turns a foot in place rather than sliding it.
+_Micro = tuple[tuple[float, float, float], tuple[float, float, float], float]
+_MICRO_MOTION: dict[str, _Micro] = {
+    "pelvis": ((0.12, 0.0, 0.04), (0.0, 0.0, 0.0), 1.0),  # rest tilt, undone by spine1 and hips
+    "spine": ((0.03, 0.05, 0.03), (0.015, 0.015, 0.012), 1.0),  # rest: a zigzag, see below
+    "neck": ((0.08, 0.06, 0.05), (0.015, 0.015, 0.012), 1.0),
+    "head": ((0.06, 0.06, 0.05), (0.015, 0.015, 0.012), 1.0),
+    "hip": ((0.0, 0.0, 0.0), (0.01, 0.025, 0.012), 1.0),  # rest: the speaker's stance
+    "knee": ((0.0, 0.1, 0.06), (0.0, 0.03, 0.012), 1.0),
+    "ankle": ((0.06, 0.08, 0.05), (0.02, 0.03, 0.02), 1.0),
+    "foot": ((0.1, 0.1, 0.08), (0.03, 0.03, 0.03), 0.8),  # toes: they move no joint
+    "collar": ((0.08, 0.08, 0.0), (0.025, 0.025, 0.01), 1.0),
+    "shoulder": ((0.1, 0.0, 0.0), (0.035, 0.01, 0.01), 1.0),  # x: humeral rotation
+    "elbow": ((0.15, 0.0, 0.04), (0.05, 0.0, 0.012), 1.0),  # x: forearm twist; z: carrying angle
+    "wrist": ((0.1, 0.1, 0.0), (0.04, 0.04, 0.015), 1.0),
+    "jaw": ((0.0, 0.06, 0.03), (0.0, 0.025, 0.012), 0.5),  # y: side to side
+    "eye": ((0.06, 0.08, 0.04), (0.015, 0.015, 0.015), 0.5),
+    "finger": ((0.06, 0.06, 0.08), (0.015, 0.02, 0.025), 0.5),  # per segment
+    "thumb": ((0.1, 0.08, 0.1), (0.03, 0.03, 0.03), 0.5),
+}
+# Per-finger noise (rad per axis) shared by the three segments of a finger, sigma in s.
+_FINGER_MICRO, _FINGER_MICRO_SIGMA_S = (0.01, 0.015, 0.02), 0.6
+
+
+def _micro_group(joint_name: str) -> str:
+    """The :data:`_MICRO_MOTION` group of a joint: ``left_index2`` -> ``finger``, ``spine3`` ->
+    ``spine``."""
+    base = joint_name.removeprefix("left_").removeprefix("right_").rstrip("123")
+    return "finger" if base in _FINGER_SPREAD else base
+
 
 # ---------------------------------------------------------------------------------------- styles
 @dataclass(frozen=True)
@@ -192,6 +271,14 @@ class SpeakerStyle:
     jaw_gain: float  # rad of jaw opening at full audio envelope
     expression_weights: tuple[float, ...]  # (10,) FLAME coefficients per unit envelope
     betas: tuple[float, ...]  # (10,) speaker code written to the npz
+    # posture and micro-motion (from a generator of their own, so the fields above do not depend
+    # on them)
+    stance_width: float  # rad, abduction of each hip: feet apart
+    toe_out: float  # rad, external rotation of each hip: feet turned out
+    knee_bend: float  # rad, rest flexion of both knees
+    weight_shift: float  # rad of knee flexion per unit of the slow weight shift between the legs
+    finger_synergy: float  # rad, amplitude of the slow curl shared by all fingers of a hand
+    posture_offsets: tuple[tuple[float, float, float], ...]  # (55,) rest offset per joint, rad
 
 
 def _rng(seed: int, *keys: int) -> np.random.Generator:
@@ -208,6 +295,7 @@ def speaker_style(seed: int, speaker: int) -> SpeakerStyle:
     if not 1 <= speaker <= MAX_SPEAKERS:
         raise ValueError(f"speaker must be between 1 and {MAX_SPEAKERS}, got {speaker}")
     rng = _rng(seed, speaker, 0, 0)
+    posture = _rng(seed, speaker, 0, 3)
     offsets = _rng(seed, 0, 0, 1).random(3)  # shared by all speakers of the corpus
 
     def spread(index: int) -> float:
@@ -246,7 +334,33 @@ def speaker_style(seed: int, speaker: int) -> SpeakerStyle:
             float(w) for w in rng.choice([-1.0, 1.0], 10) * rng.uniform(0.3, 1.2, 10)
         ),
         betas=tuple(float(b) for b in rng.normal(0.0, 0.5, 10)),
+        stance_width=float(posture.uniform(0.03, 0.08)),
+        toe_out=float(posture.uniform(0.05, 0.2)),
+        knee_bend=float(posture.uniform(0.04, 0.1)),
+        weight_shift=float(posture.uniform(0.03, 0.06)),
+        finger_synergy=float(posture.uniform(0.06, 0.12)),
+        posture_offsets=_posture_offsets(posture),
     )
+
+
+def _posture_offsets(rng: np.random.Generator) -> tuple[tuple[float, float, float], ...]:
+    """Per-joint rest offsets ``(55, 3)``: 60-100 % of the group's bound, either sign, per axis.
+
+    A rest rotation off the axes is what makes the diagonal 6D channels (``R00``, ``R11``) vary at
+    first order with the micro-motion noise; about the identity they would vary at second order.
+    Two offsets are shaped so as not to move the body: the three spine joints bend in a zigzag
+    (the middle one against the others, by their sum) so the chest keeps its place over the pelvis,
+    and the elbows' carrying angle turns the forearms away from the body, never into it.
+    """
+    bounds = np.array([_MICRO_MOTION[_micro_group(name)][0] for name in SMPLX_JOINT_NAMES])
+    offsets = bounds * rng.uniform(0.6, 1.0, bounds.shape) * rng.choice([-1.0, 1.0], bounds.shape)
+    spine1, spine2, spine3 = _J["spine1"], _J["spine2"], _J["spine3"]
+    zigzag = np.sign(offsets[spine1])  # per axis: spine1 and spine3 bend one way, spine2 back
+    offsets[spine3] = zigzag * np.abs(offsets[spine3])
+    offsets[spine2] = -(offsets[spine1] + offsets[spine3])
+    for side, sign in (("left", -1.0), ("right", 1.0)):
+        offsets[_J[f"{side}_elbow"], 2] = -sign * abs(offsets[_J[f"{side}_elbow"], 2])
+    return tuple(tuple(float(v) for v in row) for row in offsets)
 
 
 def speaker_rest_joints(style: SpeakerStyle) -> np.ndarray:
@@ -272,20 +386,38 @@ class _Recording:
 
 
 def minimum_minutes(speakers: int) -> float:
-    """Smallest ``minutes`` that gives every speaker val and test recordings of at least 6 s."""
+    """Smallest ``minutes`` that gives every recording of a corpus of ``speakers`` at least 6 s.
+
+    Without ``eval_minutes`` that is every speaker's val and test recording (15 % of the speaker's
+    time each); with it, speaker 1's ``additional`` recording, which has the same 15 % share, so
+    the bound is the same either way.
+    """
     _check_speakers(speakers)
     per_speaker_s = MIN_RECORDING_SECONDS / _SPLIT_SHARE["val"]
     return math.ceil(per_speaker_s * (speakers + _SPLIT_SHARE["additional"]) / 60.0 * 100.0) / 100.0
 
 
-def _plan_corpus(speakers: int, minutes: float, seed: int) -> list[_Recording]:
-    """Ids, splits and frame counts of every recording, about ``minutes`` in total.
+def minimum_eval_minutes(speakers: int) -> float:
+    """Smallest ``eval_minutes`` that gives every speaker val and test recordings of >= 6 s."""
+    _check_speakers(speakers)
+    return math.ceil(MIN_RECORDING_SECONDS * speakers / 60.0 * 100.0 - 1e-9) / 100.0
 
-    Each speaker's share of the time splits 70 / 15 / 15 into train / val / test, each part cut
-    into recordings of at most 40 s; speaker 1 also gets an ``additional`` recording of 15 %.
+
+def _plan_corpus(
+    speakers: int, minutes: float, seed: int, eval_minutes: float | None = None
+) -> list[_Recording]:
+    """Ids, splits and frame counts of every recording.
+
+    Each speaker's share of ``minutes`` splits 70 / 15 / 15 into train / val / test, each part cut
+    into recordings of at most 40 s; speaker 1 also gets an ``additional`` recording of 15 %. With
+    ``eval_minutes``, val and test instead get ``eval_minutes`` each, split evenly over the speakers
+    and cut into recordings of at most about 30 s, while train and additional keep exactly the
+    recordings (ids, lengths) they get without it: their length jitter comes from the same
+    generator in the same order, and the val/test jitter from a generator of its own.
     """
     budget_s = minutes * 60.0 / (speakers + _SPLIT_SHARE["additional"])
     jitter = _rng(seed, 0, 0, 2)
+    eval_jitter = _rng(seed, 0, 0, 3)
     plan = []
     for speaker in range(1, speakers + 1):
         name = SYNTHETIC_SPEAKER_NAMES[speaker - 1]
@@ -294,9 +426,14 @@ def _plan_corpus(speakers: int, minutes: float, seed: int) -> list[_Recording]:
         for split in parts:
             part_s = budget_s * _SPLIT_SHARE[split]
             count = max(1, math.ceil(part_s / MAX_RECORDING_SECONDS))
-            for _ in range(count):
+            lengths = [part_s / count * jitter.uniform(0.9, 1.1) for _ in range(count)]
+            if eval_minutes is not None and split in ("val", "test"):
+                part_s = eval_minutes * 60.0 / speakers
+                # 1e-9: 60 s is two recordings of 30 s, not three of 20 s.
+                count = max(1, math.ceil(part_s / EVAL_RECORDING_SECONDS - 1e-9))
+                lengths = [part_s / count * eval_jitter.uniform(0.9, 1.1) for _ in range(count)]
+            for seconds in lengths:
                 take += 1
-                seconds = part_s / count * jitter.uniform(0.9, 1.1)
                 seconds = min(max(seconds, MIN_RECORDING_SECONDS), MAX_RECORDING_SECONDS)
                 num_frames = 3 * round(seconds * 10.0)  # 0.1 s steps = 3 frames: whole samples
                 plan.append(
@@ -443,7 +580,37 @@ def _axis_rotation(axis: int, angle: np.ndarray) -> np.ndarray:
 
 
 def _matrices(axis_angle: np.ndarray) -> np.ndarray:
-    return axis_angle_to_matrix(torch.from_numpy(axis_angle)).numpy()
+    """Axis-angle ``(..., 3)`` -> rotation matrices ``(..., 3, 3)``, as the kinematics computes."""
+    flat = Rotation.from_rotvec(axis_angle.reshape(-1, 3)).as_matrix()
+    return flat.reshape(*axis_angle.shape[:-1], 3, 3)
+
+
+def _axis_angles(matrices: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` -> axis-angle ``(..., 3)``, angle in ``[0, pi]``.
+
+    SciPy rather than the torch kinematics only for speed (the same convention, equal to 1e-10).
+    """
+    flat = Rotation.from_matrix(matrices.reshape(-1, 3, 3)).as_rotvec()
+    return flat.reshape(*matrices.shape[:-2], 3)
+
+
+def _micro_motion(style: SpeakerStyle, num_frames: int, rng: np.random.Generator) -> np.ndarray:
+    """Rotations ``(T, 55, 3, 3)`` to apply after each joint's own rotation.
+
+    Each is the joint's rest offset and slow smooth noise on all of its free axes
+    (:data:`_MICRO_MOTION`); finger segments add noise shared by the three segments of a finger.
+    """
+    vectors = np.empty((num_frames, SMPLX_NUM_JOINTS, 3))
+    for joint, name in enumerate(SMPLX_JOINT_NAMES):
+        _, amplitude, sigma_s = _MICRO_MOTION[_micro_group(name)]
+        noise = _smooth_noise(rng, (num_frames, 3), sigma_s * FPS)
+        vectors[:, joint] = np.array(style.posture_offsets[joint]) + np.array(amplitude) * noise
+    for side in ("left", "right"):
+        for finger in _FINGERS:
+            shared = _smooth_noise(rng, (num_frames, 3), _FINGER_MICRO_SIGMA_S * FPS)
+            for segment in (1, 2, 3):
+                vectors[:, _J[f"{side}_{finger}{segment}"]] += np.array(_FINGER_MICRO) * shared
+    return _matrices(vectors)
 
 
 def _select_gestures(style: SpeakerStyle, script: _Script, rng: np.random.Generator):
@@ -485,8 +652,13 @@ def _synthesize_motion(
     envelope: np.ndarray,
     rest_joints: np.ndarray,
     rng: np.random.Generator,
+    micro_rng: np.random.Generator,
 ) -> dict[str, np.ndarray]:
-    """Poses ``(T, 165)`` float32, trans ``(T, 3)`` and expressions ``(T, 100)`` float64."""
+    """Poses ``(T, 165)`` float32, trans ``(T, 3)`` and expressions ``(T, 100)`` float64.
+
+    ``rng`` drives the gestures, posture tracks, root and face; ``micro_rng`` the micro-motion, leg
+    weight shift and finger synergy, so that these add to the other tracks without changing them.
+    """
     num_frames = len(envelope)
     t = np.arange(num_frames) / FPS
     rot = np.broadcast_to(np.eye(3), (num_frames, SMPLX_NUM_JOINTS, 3, 3)).copy()
@@ -502,7 +674,9 @@ def _synthesize_motion(
     width = style.stroke_width_s
     stressed_onsets = script.onsets[script.stressed]
     nods = _bumps(t, stressed_onsets, np.full(len(stressed_onsets), style.nod_amplitude), 0.09)
-    for side, sign in (("left", -1.0), ("right", 1.0)):
+    # Finger synergy: one slow curl component per hand drives all of its fingers together.
+    synergy = style.finger_synergy * _smooth_noise(micro_rng, (num_frames, 2), 0.8 * FPS)
+    for hand, (side, sign) in enumerate((("left", -1.0), ("right", 1.0))):
         # sign: rotations about y and z mirror between the sides (x-axis rotations do not).
         uses = (arms == (0 if side == "left" else 1)) | (arms == 2)
         flex_stroke, abduct_stroke, elbow_stroke = (
@@ -526,15 +700,20 @@ def _synthesize_motion(
         rot[:, _J[f"{side}_collar"]] = _axis_rotation(2, -sign * shrug)
         rot[:, _J[f"{side}_elbow"]] = _axis_rotation(1, sign * elbow)  # flexes forward only
         rot[:, _J[f"{side}_wrist"]] = _axis_rotation(2, sign * wrist)  # towards the palm
-        # Fingers curl about z towards the palm; strokes open (or close) the hand and spread it.
-        curl = _limited(style.finger_curl * (1.0 - style.hand_opening * stroke), 0.0, 1.5)
-        spread = 0.2 * stroke
+        # Fingers curl about z towards the palm; strokes open (or close) the hand and spread it,
+        # and the synergy curls all fingers together (a closing hand also draws them together).
+        curl = _limited(
+            style.finger_curl * (1.0 - style.hand_opening * stroke) + synergy[:, hand], 0.0, 1.5
+        )
+        spread = 0.2 * stroke - 0.3 * synergy[:, hand]
         for finger in _FINGERS:
             for segment, share in zip((1, 2, 3), (1.0, 1.1, 0.8), strict=True):
                 angle = np.zeros((num_frames, 3))
                 if finger == "thumb":
                     # The thumb points forward: it curls less, and folds in towards the index
                     # finger (about y) more than it bends towards the palm (about z).
+                    # It turns about its own axis (x) as it opposes the closing fingers.
+                    angle[:, 0] = 0.3 * synergy[:, hand]
                     angle[:, 1] = -sign * 0.5 * share * curl
                     angle[:, 2] = sign * 0.2
                 else:
@@ -578,15 +757,45 @@ def _synthesize_motion(
     jaw = _limited(0.02 + style.jaw_gain * envelope, 0.0, 0.4)  # +x opens the mouth
     rot[:, _J["jaw"]] = _axis_rotation(0, jaw)
 
-    # Root: a fixed facing per recording, tiny sway; the legs stay straight.
+    # Root: a fixed facing per recording, tiny sway.
     yaw = rng.uniform(-0.15, 0.15)
     tilt = _smooth_noise(rng, (num_frames, 3), 0.5 * FPS) * np.array([0.02, 0.03, 0.02])
     tilt[:, 0] += 0.5 * lean  # the pelvis follows the lean a little
     rot[:, _J["pelvis"]] = _axis_rotation(1, np.full(num_frames, yaw)) @ _matrices(tilt)
-    for knee in ("left_knee", "right_knee"):
-        rot[:, _J[knee]] = _axis_rotation(0, np.full(num_frames, 0.03))
+    # Every joint gets its rest offset and slow micro-motion on all of its free axes (applied
+    # last, after each joint's own rotation). The pelvis' rest tilt is undone by spine1 above it
+    # (as the lower back does), so the upper body stands as it did.
+    micro = _micro_motion(style, num_frames, micro_rng)
+    pelvis_offset = micro[:, _J["pelvis"]]
+    rot[:, _J["spine1"]] = np.swapaxes(pelvis_offset, -1, -2) @ rot[:, _J["spine1"]]
+    # Legs: the speaker's stance (feet apart and turned out, knees a little bent) and a slow weight
+    # shift between the legs: the unloaded knee bends, its hip and ankle flex with it by half as
+    # much each so that the foot stays flat, and the loaded knee straightens (never past
+    # straight). The hips turn against the pelvis' tilt and rest offset, so the feet stay put.
+    weight = _smooth_noise(micro_rng, (num_frames,), 1.0 * FPS)  # > 0: onto the right leg
+    facing = _axis_rotation(1, np.full(num_frames, yaw))
+    pelvis = rot[:, _J["pelvis"]] @ pelvis_offset  # its final local rotation
+    counter_tilt = np.swapaxes(pelvis, -1, -2) @ facing  # the legs face the root's way, untilted
+    for side, sign in (("left", -1.0), ("right", 1.0)):
+        knee = _limited(style.knee_bend - sign * style.weight_shift * weight, 0.0, 0.3)
+        hip = np.stack(
+            [
+                -0.5 * knee,  # -x flexes the hip (the thigh forward)
+                np.full(num_frames, -sign * style.toe_out),
+                np.full(num_frames, -sign * style.stance_width),
+            ],
+            axis=-1,
+        )
+        ankle = np.stack(
+            [-0.5 * knee, np.zeros(num_frames), np.full(num_frames, sign * style.stance_width)],
+            axis=-1,
+        )
+        rot[:, _J[f"{side}_hip"]] = counter_tilt @ _matrices(hip)
+        rot[:, _J[f"{side}_knee"]] = _axis_rotation(0, knee)  # +x flexes the knee
+        rot[:, _J[f"{side}_ankle"]] = _matrices(ankle)
+    rot = rot @ micro
 
-    poses = matrix_to_axis_angle(torch.from_numpy(rot)).numpy().reshape(num_frames, -1)
+    poses = _axis_angles(rot).reshape(num_frames, -1)
     trans = np.empty((num_frames, 3))
     trans[:, [0, 2]] = rng.uniform(-0.05, 0.05, 2) + 0.01 * _smooth_noise(
         rng, (num_frames, 2), 2 * FPS
@@ -610,10 +819,11 @@ def _synthesize_recording(
     num_samples = recording.num_frames * _SAMPLES_PER_3_FRAMES // 3
     speech_rng = _rng(seed, recording.speaker, recording.take, 1)
     motion_rng = _rng(seed, recording.speaker, recording.take, 2)
+    micro_rng = _rng(seed, recording.speaker, recording.take, 3)
     script = _speech_script(style, recording.num_frames / FPS, speech_rng)
     wave = _synthesize_speech(style, script, num_samples, speech_rng)
     envelope = _frame_envelope(wave, recording.num_frames, style.peak_amplitude)
-    motion = _synthesize_motion(style, script, envelope, rest_joints, motion_rng)
+    motion = _synthesize_motion(style, script, envelope, rest_joints, motion_rng, micro_rng)
     betas = np.zeros(300, dtype=np.float32)
     betas[:10] = style.betas
     fields = {
@@ -683,21 +893,35 @@ def _check_speakers(speakers: int) -> None:
         raise ValueError(f"speakers must be between 1 and {MAX_SPEAKERS}, got {speakers}")
 
 
-def _check_arguments(speakers: int, minutes: float, seed: int) -> None:
+def _check_minutes(name: str, value: float, least: float, speakers: int, needs: str) -> None:
+    """``value`` (minutes) is a finite number of at least ``least``; ``needs`` says why."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive number, got {value}")
+    if value < least:
+        raise ValueError(
+            f"{name}={value:g} is too short for {speakers} speakers: {needs}, so use "
+            f"{name} >= {least:g}"
+        )
+
+
+def _check_arguments(
+    speakers: int, minutes: float, seed: int, eval_minutes: float | None = None
+) -> None:
     _check_speakers(speakers)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    if isinstance(minutes, bool) or not isinstance(minutes, int | float | np.floating):
-        raise TypeError(f"minutes must be a number, got {minutes!r}")
-    if not math.isfinite(minutes) or minutes <= 0:
-        raise ValueError(f"minutes must be a positive number, got {minutes}")
-    least = minimum_minutes(speakers)
-    if minutes < least:
-        raise ValueError(
-            f"minutes={minutes:g} is too short for {speakers} speakers: each needs a train, a val "
-            f"and a test recording of at least {MIN_RECORDING_SECONDS:g} s (plus speaker 1's "
-            f"additional one), so use minutes >= {least:g}"
-        )
+    _check_minutes(
+        "minutes", minutes, minimum_minutes(speakers), speakers,
+        f"each needs a train, a val and a test recording of at least {MIN_RECORDING_SECONDS:g} s "
+        "(plus speaker 1's additional one)",
+    )  # fmt: skip
+    if eval_minutes is not None:
+        _check_minutes(
+            "eval_minutes", eval_minutes, minimum_eval_minutes(speakers), speakers,
+            f"each needs a val and a test recording of at least {MIN_RECORDING_SECONDS:g} s",
+        )  # fmt: skip
 
 
 def write_synthetic_beat2(
@@ -707,8 +931,14 @@ def write_synthetic_beat2(
     seed: int = 0,
     overwrite: bool = False,
     progress: bool = True,
+    eval_minutes: float | None = None,
 ) -> Path:
     """Write a synthetic BEAT2 corpus of ``speakers`` speakers and about ``minutes`` of speech.
+
+    ``eval_minutes`` (default ``None``: off) gives val and test about ``eval_minutes`` each, over
+    all speakers, in recordings of at most about 30 s, and leaves train and additional exactly as
+    ``minutes`` makes them; the corpus is then about ``minutes * (0.7 speakers + 0.15) /
+    (speakers + 0.15) + 2 eval_minutes`` long (the built-in corpus of the datamodule uses 4).
 
     ``out_dir`` becomes the corpus root (the layout of ``beat_english_v2.0.0/``: see the module
     docstring). The corpus is built in a hidden sibling folder and renamed onto ``out_dir`` only
@@ -716,12 +946,13 @@ def write_synthetic_beat2(
     raises ``FileExistsError`` unless ``overwrite=True``, which replaces it if it is a corpus.
     Returns ``out_dir`` as a ``Path``.
     """
-    _check_arguments(speakers, minutes, seed)
+    _check_arguments(speakers, minutes, seed, eval_minutes)
     speakers, seed = int(speakers), int(seed)
+    eval_minutes = None if eval_minutes is None else float(eval_minutes)
     out_dir = Path(out_dir)
     _check_target(out_dir, overwrite)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    plan = _plan_corpus(speakers, float(minutes), seed)
+    plan = _plan_corpus(speakers, float(minutes), seed, eval_minutes)
     styles = {s: speaker_style(seed, s) for s in range(1, speakers + 1)}
     rest_joints = {s: speaker_rest_joints(style) for s, style in styles.items()}
 

@@ -1,4 +1,5 @@
-"""Training of the FGD evaluator (a motion autoencoder on 32-frame chunks of local 6D rotations)."""
+"""Training of the FGD evaluator (a motion autoencoder over local 6D rotations, one feature row per
+16 frames), and the features FGD compares."""
 
 from __future__ import annotations
 
@@ -11,10 +12,13 @@ import torch.nn.functional as F
 
 from ..data.windows import MotionBatch
 from ..models.blocks import Normalizer
-from ..models.evaluator import CHUNK_FRAMES, EVALUATOR_INPUT_DIM, MotionAutoencoder
+from ..models.evaluator import EVALUATOR_INPUT_DIM, MotionAutoencoder
 from ..representation import MotionRepresentation
 
-__all__ = ["EvaluatorModule"]
+__all__ = ["INPUT_NORMS", "EvaluatorModule"]
+
+# How the evaluator's input is scaled before the encoder (see EvaluatorModule):
+INPUT_NORMS = ("raw", "global", "channel")
 
 
 class EvaluatorModule(L.LightningModule):
@@ -22,6 +26,21 @@ class EvaluatorModule(L.LightningModule):
 
     ``representation`` is that of the training data; :meth:`sequence_features` takes frames in any
     representation, since everything is converted to local 6D first.
+
+    ``input_norm`` says how local 6D is scaled before the encoder:
+
+    - ``"global"`` (the default): the training mean per channel removed and one scale for all
+      channels (the root mean square of the per-channel standard deviations): every channel
+      keeps its weight in rotation units, as in EMAGE's evaluator, but the input is centred and
+      of unit scale, so the autoencoder trains in a few hundred steps;
+    - ``"raw"``: unchanged, as EMAGE's evaluator reads it; measured here it did not learn in
+      1500 steps (its reconstruction stayed worse than the mean frame's, and its features
+      collapsed), so it is kept only for comparison;
+    - ``"channel"``: per-channel standardisation with the standard deviation floored at
+      ``std_floor``. A channel that never varies in training (a single-axis joint's other axes)
+      then has std ``std_floor``, and any movement of it by a model lands ``1 / std_floor``
+      standard deviations away: this is what made the old ruler (floor 1e-4) punish the global
+      representation. Kept for the measurement that chose the default (``docs/metrics.md``).
     """
 
     def __init__(
@@ -30,9 +49,13 @@ class EvaluatorModule(L.LightningModule):
         representation: str = "global",
         lr: float = 3e-4,
         weight_decay: float = 0.0,
+        input_norm: str = "global",
+        std_floor: float = 1e-2,
         autoencoder_config: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
+        if input_norm not in INPUT_NORMS:
+            raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {input_norm!r}")
         autoencoder = (
             autoencoder if autoencoder is not None else MotionAutoencoder(**autoencoder_config)
         )
@@ -42,15 +65,25 @@ class EvaluatorModule(L.LightningModule):
                 "representation": representation,
                 "lr": lr,
                 "weight_decay": weight_decay,
+                "input_norm": input_norm,
+                "std_floor": std_floor,
             }
         )
         self.autoencoder = autoencoder
         self.representation = MotionRepresentation(representation)
         self.normalizer = Normalizer(EVALUATOR_INPUT_DIM)
+        # Per-channel variance of the training data (raw 6D units): the denominator of the
+        # relative reconstruction error reported as val/recon_rel.
+        self.register_buffer("data_variance", torch.ones(EVALUATOR_INPUT_DIM))
+        self.validation_summary: dict[str, float] = {}
 
     @property
     def feature_dim(self) -> int:
         return self.autoencoder.feature_dim
+
+    @property
+    def row_frames(self) -> int:
+        return self.autoencoder.row_frames
 
     def setup(self, stage: str) -> None:
         datamodule = (
@@ -72,24 +105,44 @@ class EvaluatorModule(L.LightningModule):
                 count + len(rot6d),
             )
         mean = total / count
-        std = (total_sq / count - mean * mean).clamp_min(0).sqrt()
-        self.normalizer.set_stats(mean.float(), std.float())
+        variance = (total_sq / count - mean * mean).clamp_min(0)
+        self.fit_input_norm(mean.float(), variance.float())
 
-    def _chunks(self, batch: MotionBatch, train: bool) -> torch.Tensor:
-        rot6d = self.representation.local_rot6d(batch["motion"])
-        frames = rot6d.shape[1]
-        if train:
-            start = int(torch.randint(0, frames - CHUNK_FRAMES + 1, ()))
+    def fit_input_norm(self, mean: torch.Tensor, variance: torch.Tensor) -> None:
+        """Set the input scaling of ``hparams.input_norm`` from training-split moments ``(330,)``."""
+        self.data_variance.copy_(variance)
+        norm = self.hparams.input_norm
+        if norm == "raw":
+            self.normalizer.set_stats(torch.zeros_like(mean), torch.ones_like(mean))
+        elif norm == "global":
+            scale = variance.mean().sqrt().clamp_min(1e-8)
+            self.normalizer.set_stats(mean, torch.full_like(mean, float(scale)))
         else:
-            start = (frames - CHUNK_FRAMES) // 2
-        return self.normalizer.normalize(rot6d[:, start : start + CHUNK_FRAMES])
+            floor = float(self.hparams.std_floor)
+            self.normalizer.set_stats(mean, variance.sqrt().clamp_min(floor))
+
+    def _frames(self, batch: MotionBatch) -> torch.Tensor:
+        rot6d = self.representation.local_rot6d(batch["motion"])
+        usable = rot6d.shape[1] // self.row_frames * self.row_frames
+        if usable == 0:
+            raise ValueError(
+                f"evaluator training windows must be at least {self.row_frames} frames, got "
+                f"{rot6d.shape[1]} (data.window)"
+            )
+        return rot6d[:, :usable]
 
     def _step(self, batch: MotionBatch, stage: str) -> torch.Tensor:
-        chunks = self._chunks(batch, stage == "train")
-        loss = F.mse_loss(self.autoencoder(chunks), chunks)
-        self.log(
-            f"{stage}/loss", loss, prog_bar=True, batch_size=len(chunks), sync_dist=stage != "train"
-        )
+        raw = self._frames(batch)
+        inputs = self.normalizer.normalize(raw)
+        output = self.autoencoder(inputs)
+        loss = F.mse_loss(output, inputs)
+        size = len(raw)
+        self.log(f"{stage}/loss", loss, prog_bar=True, batch_size=size, sync_dist=stage != "train")
+        if stage != "train":
+            error = (self.normalizer.denormalize(output) - raw).square().mean(dim=(0, 1))
+            self.log(f"{stage}/recon_mse", error.mean(), batch_size=size, sync_dist=True)
+            relative = error.sum() / self.data_variance.sum().clamp_min(1e-12)
+            self.log(f"{stage}/recon_rel", relative, batch_size=size, sync_dist=True)
         return loss
 
     def training_step(self, batch: MotionBatch, batch_idx: int) -> torch.Tensor:
@@ -98,6 +151,17 @@ class EvaluatorModule(L.LightningModule):
     def validation_step(self, batch: MotionBatch, batch_idx: int) -> torch.Tensor:
         return self._step(batch, "val")
 
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        # The reconstruction error of the weights being saved, so every evaluator checkpoint says
+        # how well it fits (the last validation's values; results.json reports them).
+        metrics = self.trainer.callback_metrics if self._trainer is not None else {}
+        summary = {k: float(v) for k, v in metrics.items() if k.startswith("val/")}
+        summary["global_step"] = int(self.global_step)
+        checkpoint["validation_summary"] = summary
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        self.validation_summary = dict(checkpoint.get("validation_summary") or {})
+
     def configure_optimizers(self):
         return torch.optim.AdamW(
             self.autoencoder.parameters(),
@@ -105,15 +169,24 @@ class EvaluatorModule(L.LightningModule):
             weight_decay=self.hparams.weight_decay,
         )
 
+    def local_rot6d_features(self, rot6d: torch.Tensor) -> torch.Tensor:
+        """Features ``(T // 16, feature_dim)`` of one whole sequence of local 6D ``(T, 330)``,
+        encoded in one pass (every row sees its neighbours); the last ``T % 16`` frames are
+        dropped, as EMAGE drops ``T % 32``. Row ``r`` covers frames ``[16 r, 16 r + 16)``."""
+        usable = (len(rot6d) // self.row_frames) * self.row_frames
+        if usable == 0:
+            return rot6d.new_zeros(0, self.feature_dim, dtype=torch.float64)
+        inputs = self.normalizer.normalize(rot6d[:usable].float())[None]
+        return self.autoencoder.features(inputs)[0].double()
+
     @torch.no_grad()
     def sequence_features(
         self, frames: torch.Tensor, representation: MotionRepresentation
     ) -> torch.Tensor:
-        """Features ``(T // 32, feature_dim)`` of the non-overlapping 32-frame chunks of one whole
-        sequence ``(T, 333)`` in ``representation`` (the remainder is dropped)."""
-        rot6d = representation.local_rot6d(frames.float())
-        usable = (len(rot6d) // CHUNK_FRAMES) * CHUNK_FRAMES
-        chunks = rot6d[:usable].reshape(-1, CHUNK_FRAMES, EVALUATOR_INPUT_DIM)
-        if len(chunks) == 0:
-            return rot6d.new_zeros(0, self.feature_dim)
-        return self.autoencoder.features(self.normalizer.normalize(chunks)).double()
+        """:meth:`local_rot6d_features` of one whole sequence ``(T, 333)`` in ``representation``."""
+        was_training = self.autoencoder.training
+        self.autoencoder.eval()
+        try:
+            return self.local_rot6d_features(representation.local_rot6d(frames.float()))
+        finally:
+            self.autoencoder.train(was_training)

@@ -1,22 +1,27 @@
 """Evaluation metrics of co-speech motion on BEAT2, as torchmetrics ``Metric``s.
 
 Computed as the BEAT2 literature computes them (EMAGE / PantoMatrix ``emage_evaltools``), with
-every state a sum (``dist_reduce_fx="sum"``), so a value is the same whatever the number of
-processes it was accumulated over. All values are raw; see each module for the x10^k scale the
-EMAGE tables print.
+every point-estimate state a sum (``dist_reduce_fx="sum"``), so a value is the same whatever the
+number of processes it was accumulated over. All values are raw; see each module for the x10^k
+scale the EMAGE tables print. Each metric also keeps per-block sufficient statistics, gathered
+across processes, for its block interval (:mod:`globaldiff.metrics.intervals`).
 
 - :class:`FrechetGestureDistance` (FGD) over encoder features, :func:`chunk_sequences`;
 - :class:`BeatAlign` (BC), with :func:`motion_beats`, :func:`beat_align_score`,
-  :func:`detect_onsets`;
+  :func:`detect_onsets`; its ``protocol`` (``beat2`` | ``strict``, :data:`PROTOCOLS`) is the one
+  place where the evaluation protocols differ;
 - :class:`L1Diversity` (L1div);
+- :class:`Jitter` (mean pelvis-relative joint acceleration, all joints or the fingertips);
 - :class:`FaceErrors` (face MSE and LVD), on coefficients or, with :class:`SmplxFaceVertices`
   and a local SMPL-X model, on face vertices.
 """
 
 from .beat_align import (
     BEAT_ALIGN_THRESHOLD,
+    PROTOCOLS,
     BeatAlign,
     beat_align_score,
+    check_protocol,
     detect_onsets,
     joint_speed,
     motion_beats,
@@ -25,15 +30,26 @@ from .diversity import L1Diversity
 from .face import FaceErrors
 from .face_vertices import SmplxFaceVertices
 from .fgd import FrechetGestureDistance, chunk_sequences, frechet_distance
+from .intervals import BLOCK_SECONDS, BlockLayout, IntervalConfig, block_interval
+from .jitter import ALL_JOINTS, FINGERTIPS, Jitter
 
 __all__ = [
+    "ALL_JOINTS",
     "BEAT_ALIGN_THRESHOLD",
+    "BLOCK_SECONDS",
+    "FINGERTIPS",
+    "PROTOCOLS",
     "BeatAlign",
+    "BlockLayout",
     "FaceErrors",
     "FrechetGestureDistance",
+    "IntervalConfig",
+    "Jitter",
     "L1Diversity",
     "SmplxFaceVertices",
     "beat_align_score",
+    "block_interval",
+    "check_protocol",
     "chunk_sequences",
     "detect_onsets",
     "frechet_distance",

@@ -18,18 +18,25 @@ Inputs: the 100 FLAME expression coefficients ``(T, 100)`` by default, or vertic
 face *vertices* (metres) of SMPL-X driven by jaw pose + expressions only (body, root and
 translation zeroed) and print MSE x10^7 (header "x10^-7") and LVD x10^5 ("x10^-5"). Values on
 coefficients are raw and not comparable to those tables.
+
+For its interval over 10 s blocks the metric keeps, per 10 s block, the block's squared and velocity
+errors (a frame-to-frame difference belongs to the block of its later frame) and its element
+count; the blocks sum exactly to the values above.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor
 from torchmetrics import Metric
 
+from .intervals import BLOCK_SECONDS, BlockSumMetric, IntervalConfig, ratio
+
 __all__ = ["FaceErrors"]
 
 
-class FaceErrors(Metric):
+class FaceErrors(BlockSumMetric, Metric):
     """Face MSE and LVD over sequences (``emage_evaltools`` ``MSEFace`` / ``LVDFace``), raw.
 
     ``update(pred, target)``: ONE sequence, ``(T, 100)`` expression coefficients (or ``(T, V, 3)``
@@ -47,13 +54,15 @@ class FaceErrors(Metric):
     velocity_error_sum: Tensor
     num_elements: Tensor
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, fps: float = 30.0, block_seconds: float = BLOCK_SECONDS, **kwargs) -> None:
         super().__init__(**kwargs)
         for name in ("squared_error_sum", "velocity_error_sum", "num_elements"):
             self.add_state(name, torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
+        self._init_blocks(3, fps, block_seconds)
 
-    def update(self, pred: Tensor, target: Tensor) -> None:
-        """Add ONE sequence: ``pred`` and ``target`` ``(T, ...)`` of the same shape."""
+    def update(self, pred: Tensor, target: Tensor, key: int | None = None) -> None:
+        """Add ONE sequence: ``pred`` and ``target`` ``(T, ...)`` of the same shape; ``key`` names
+        it for the intervals."""
         if pred.shape != target.shape:
             raise ValueError(
                 f"pred and target shapes differ: {tuple(pred.shape)} vs {tuple(target.shape)}"
@@ -63,11 +72,18 @@ class FaceErrors(Metric):
         device = self.num_elements.device
         p = pred.detach().to(device=device, dtype=torch.float64).reshape(pred.shape[0], -1)
         g = target.detach().to(device=device, dtype=torch.float64).reshape(target.shape[0], -1)
-        self.squared_error_sum = self.squared_error_sum + (p - g).square().sum()
-        self.velocity_error_sum = (
-            self.velocity_error_sum + (p.diff(dim=0) - g.diff(dim=0)).abs().sum()
-        )
+        key = self._sequence_key(key)
+        squared = (p - g).square().sum(dim=1)
+        velocity = (p.diff(dim=0) - g.diff(dim=0)).abs().sum(dim=1)
+        self.squared_error_sum = self.squared_error_sum + squared.sum()
+        self.velocity_error_sum = self.velocity_error_sum + velocity.sum()
         self.num_elements = self.num_elements + p.numel()
+        frames = len(p)
+        sums = np.zeros((self.layout.count(frames), 3))
+        np.add.at(sums[:, 0], self.layout.of(np.arange(frames), frames), squared.cpu().numpy())
+        np.add.at(sums[:, 1], self.layout.of(np.arange(1, frames), frames), velocity.cpu().numpy())
+        np.add.at(sums[:, 2], self.layout.of(np.arange(frames), frames), float(p.shape[1]))
+        self._add_blocks(key, sums)
 
     def compute(self) -> dict[str, Tensor]:
         """``{"face_mse": ..., "face_lvd": ...}`` (float64 scalars)."""
@@ -77,4 +93,11 @@ class FaceErrors(Metric):
         return {
             "face_mse": self.squared_error_sum / self.num_elements,
             "face_lvd": self.velocity_error_sum / self.num_elements,
+        }
+
+    def intervals(self, config: IntervalConfig | None = None) -> dict[str, tuple | None]:
+        """``{"face_mse": (lo, hi), "face_lvd": (lo, hi)}`` block intervals."""
+        return {
+            name: self.interval(config, lambda s, c=column: ratio(s[:, c], s[:, 2]))
+            for column, name in ((0, "face_mse"), (1, "face_lvd"))
         }

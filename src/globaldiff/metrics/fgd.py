@@ -15,10 +15,16 @@ in :meth:`compute`, so the value does not depend on how the rows were split into
 processes (up to float64 summation order).
 
 **Features.** EMAGE feeds the latents of its pretrained motion autoencoder (``AESKConv_240_100``,
-240-d, on 6D rotations of the 55 joints) over the sequences cut to a multiple of 32 frames, one
-row per latent time step. Any fixed encoder works here: pass ``(N, feature_dim)`` rows, e.g. one
-row per 32-frame chunk (:func:`chunk_sequences` makes the chunks). Values are comparable only for
-the same encoder.
+240-d, on raw local 6D rotations of the 55 joints) over whole sequences cut to a multiple of 32
+frames; its encoder halves time four times, so there is one row per 16 frames, each with the
+context of its neighbours. Any fixed encoder works here: pass ``(N, feature_dim)`` rows (the
+project's evaluator, :class:`~globaldiff.models.evaluator.MotionEncoderEvaluator`, gives one row
+per 16 frames the same way). Values are comparable only for the same encoder.
+
+**Interval.** Besides the sums, the metric keeps every feature row with its sequence key and
+10 s block (``update(..., key=, frames=, num_frames=)``), so :meth:`FrechetGestureDistance.interval`
+can leave blocks out (a jackknife over the blocks of :mod:`globaldiff.metrics.intervals`; see
+there why not the bootstrap); ``row_count`` gives the rows per set.
 
 **Scale.** :meth:`FrechetGestureDistance.compute` returns the *raw* distance. The EMAGE / BEAT2
 tables print FGD in units of 10^-1 (header "FGD x10^-1"): the printed number is the raw value
@@ -27,11 +33,19 @@ times 10 (EMAGE's printed 5.512 is a raw 0.5512). Multiply by 10 to compare with
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor
 from torchmetrics import Metric
 
-__all__ = ["FrechetGestureDistance", "chunk_sequences", "frechet_distance"]
+from .intervals import BLOCK_SECONDS, BlockLayout, IntervalConfig, jackknife_interval
+
+__all__ = [
+    "FrechetGestureDistance",
+    "chunk_sequences",
+    "frechet_distance",
+    "frechet_distance_batched",
+]
 
 
 def chunk_sequences(frames: Tensor, chunk: int = 32) -> Tensor:
@@ -73,6 +87,21 @@ def frechet_distance(mu1: Tensor, sigma1: Tensor, mu2: Tensor, sigma2: Tensor) -
     return diff.dot(diff) + sigma1.trace() + sigma2.trace() - 2.0 * tr_covmean
 
 
+def frechet_distance_batched(mu1: Tensor, sigma1: Tensor, mu2: Tensor, sigma2: Tensor) -> Tensor:
+    """:func:`frechet_distance` over a batch: ``mu (N, D)``, ``sigma (N, D, D)`` -> ``(N,)``."""
+    sigma1 = 0.5 * (sigma1 + sigma1.transpose(-1, -2))
+    sigma2 = 0.5 * (sigma2 + sigma2.transpose(-1, -2))
+    vals, vecs = torch.linalg.eigh(sigma1)
+    root1 = (vecs * vals.clamp(min=0).sqrt()[..., None, :]) @ vecs.transpose(-1, -2)
+    inner = root1 @ sigma2 @ root1
+    inner = 0.5 * (inner + inner.transpose(-1, -2))
+    tr_covmean = torch.linalg.eigvalsh(inner).clamp(min=0).sqrt().sum(-1)
+    diff = mu1 - mu2
+    trace = torch.diagonal(sigma1, dim1=-2, dim2=-1).sum(-1)
+    trace = trace + torch.diagonal(sigma2, dim1=-2, dim2=-1).sum(-1)
+    return (diff * diff).sum(-1) + trace - 2.0 * tr_covmean
+
+
 class FrechetGestureDistance(Metric):
     """Fréchet Gesture Distance between real and generated feature rows (raw, EMAGE's formula).
 
@@ -84,9 +113,13 @@ class FrechetGestureDistance(Metric):
     Args:
         feature_dim: ``D``, the width of a feature row.
         eps: added to both covariance diagonals before the matrix square root.
+        fps, block_seconds: the resampling blocks (:meth:`interval`).
 
-    ``update(features, real)``: ``features`` ``(N, D)``, one row per chunk (e.g. 32 frames),
-    ``real=True`` for the reference (ground-truth) set, ``False`` for the generated one.
+    ``update(features, real, key=None, frames=None, num_frames=None)``: ``features`` ``(N, D)``,
+    one row per chunk (e.g. 16 frames), ``real=True`` for the reference (ground-truth) set,
+    ``False`` for the generated one; for the interval, ``key`` names the sequence, ``frames``
+    ``(N,)`` gives each row's first frame and ``num_frames`` the sequence length (without them
+    the update is one resampling unit).
     ``compute()``: a float64 scalar. Needs at least 2 rows in each set (summed over processes).
     """
 
@@ -101,7 +134,17 @@ class FrechetGestureDistance(Metric):
     fake_outer_sum: Tensor
     fake_count: Tensor
 
-    def __init__(self, feature_dim: int, eps: float = 1e-6, **kwargs) -> None:
+    rows: list | Tensor
+    blocks: list | Tensor
+
+    def __init__(
+        self,
+        feature_dim: int,
+        eps: float = 1e-6,
+        fps: float = 30.0,
+        block_seconds: float = BLOCK_SECONDS,
+        **kwargs,
+    ) -> None:
         super().__init__(**kwargs)
         if feature_dim < 1:
             raise ValueError(f"feature_dim must be >= 1, got {feature_dim}")
@@ -118,18 +161,46 @@ class FrechetGestureDistance(Metric):
             self.add_state(
                 f"{name}_count", torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum"
             )
+        # Per row (key, block, real, features...) and per registered block (key, block), flat
+        # float64 so that every rank gathers the same dtype, even with nothing to add.
+        self.layout = BlockLayout(block_seconds, fps)
+        self.add_state("rows", [], dist_reduce_fx="cat")
+        self.add_state("blocks", [], dist_reduce_fx="cat")
+        self._next_key = 0
+        self.set_dtype(torch.float64)
 
-    def update(self, features: Tensor, real: bool) -> None:
+    def update(
+        self,
+        features: Tensor,
+        real: bool,
+        key: int | None = None,
+        frames: Tensor | np.ndarray | None = None,
+        num_frames: int | None = None,
+    ) -> None:
         """Add feature rows ``(N, feature_dim)`` to the real (``real=True``) or generated set."""
         if features.ndim != 2 or features.shape[1] != self.feature_dim:
             raise ValueError(
                 f"features must have shape (N, {self.feature_dim}), got {tuple(features.shape)}"
             )
+        if key is None:
+            key, self._next_key = self._next_key, self._next_key + 1
         x = features.detach().to(device=self.real_sum.device, dtype=torch.float64)
         prefix = "real" if real else "fake"
         setattr(self, f"{prefix}_sum", getattr(self, f"{prefix}_sum") + x.sum(dim=0))
         setattr(self, f"{prefix}_outer_sum", getattr(self, f"{prefix}_outer_sum") + x.T @ x)
         setattr(self, f"{prefix}_count", getattr(self, f"{prefix}_count") + x.shape[0])
+        if frames is None or num_frames is None:
+            block, count = np.zeros(len(x)), 1
+        else:
+            block = self.layout.of(np.asarray(frames), int(num_frames)).astype(np.float64)
+            count = self.layout.count(int(num_frames))
+            if len(block) != len(x):
+                raise ValueError(f"frames has {len(block)} entries for {len(x)} feature rows")
+        tags = torch.from_numpy(np.stack([np.full(len(x), float(key)), block], 1)).to(x)
+        flag = torch.full((len(x), 1), 1.0 if real else 0.0, dtype=x.dtype, device=x.device)
+        self.rows.append(torch.cat((tags, flag, x), dim=1).flatten())
+        registered = np.stack([np.full(count, float(key)), np.arange(count, dtype=np.float64)], 1)
+        self.blocks.append(torch.from_numpy(registered.ravel()).to(x))
 
     def _moments(self, prefix: str) -> tuple[Tensor, Tensor]:
         n = getattr(self, f"{prefix}_count")
@@ -145,3 +216,81 @@ class FrechetGestureDistance(Metric):
         mu_r, cov_r = self._moments("real")
         mu_f, cov_f = self._moments("fake")
         return frechet_distance(mu_r, cov_r, mu_f, cov_f)
+
+    def row_count(self) -> dict[str, int]:
+        """``{"real": rows, "fake": rows}`` over every process (call on every rank)."""
+        with self.sync_context(should_sync=self._to_sync, should_unsync=True):
+            return {name: int(getattr(self, f"{name}_count")) for name in ("real", "fake")}
+
+    def _tables(self) -> tuple[np.ndarray, np.ndarray]:
+        with self.sync_context(should_sync=self._to_sync, should_unsync=True):
+            flat = []
+            for state in (self.rows, self.blocks):
+                if isinstance(state, list):
+                    state = torch.cat(state) if state else torch.zeros(0, dtype=torch.float64)
+                flat.append(state.detach().cpu().double().numpy())
+        rows = flat[0].reshape(-1, 3 + self.feature_dim)
+        blocks = np.unique(flat[1].reshape(-1, 2), axis=0)  # sorted by (key, block)
+        return rows, blocks
+
+    def block_statistic(self):
+        """``(statistic, num_blocks)``: the distance as a function of block weights
+        ``(batch, B) -> (batch,)`` (all ones: :meth:`compute`), for the interval; ``None`` below
+        2 blocks or without rows. Both sets of a block carry the block's weight."""
+        rows, blocks = self._tables()
+        if len(blocks) < 2 or len(rows) == 0:
+            return None
+        lookup = {(k, b): i for i, (k, b) in enumerate(map(tuple, blocks))}
+        position = np.array([lookup[(k, b)] for k, b in rows[:, :2]])
+        d, num = self.feature_dim, len(blocks)
+        sums, outers, counts = [], [], []
+        for flag in (1.0, 0.0):
+            mask = rows[:, 2] == flag
+            x = torch.from_numpy(rows[mask, 3:])
+            index = torch.from_numpy(position[mask])
+            s = torch.zeros(num, d, dtype=torch.float64).index_add_(0, index, x)
+            o = torch.zeros(num, d * d, dtype=torch.float64).index_add_(
+                0, index, (x[:, :, None] * x[:, None, :]).reshape(-1, d * d)
+            )
+            n = torch.zeros(num, dtype=torch.float64).index_add_(
+                0, index, torch.ones(len(x), dtype=torch.float64)
+            )
+            sums.append(s), outers.append(o), counts.append(n)
+        eye = self.eps * torch.eye(d, dtype=torch.float64)
+
+        def statistic(weights: np.ndarray) -> np.ndarray:
+            w = torch.from_numpy(np.asarray(weights, dtype=np.float64))
+            moments = []
+            for s, o, n in zip(sums, outers, counts, strict=True):
+                total = w @ n
+                mu = (w @ s) / total[:, None]
+                outer = (w @ o).reshape(-1, d, d)
+                cov = outer - total[:, None, None] * mu[:, :, None] * mu[:, None, :]
+                moments.append((mu, cov / (total - 1)[:, None, None] + eye, total))
+            (mu_r, cov_r, n_r), (mu_f, cov_f, n_f) = moments
+            value = frechet_distance_batched(mu_r, cov_r, mu_f, cov_f)
+            value[(n_r < 2) | (n_f < 2)] = float("nan")
+            return value.numpy()
+
+        return statistic, num
+
+    def interval(self, config: IntervalConfig | None = None) -> tuple[float, float] | None:
+        """The ``config.confidence`` interval of :meth:`compute` over the 10 s blocks (``None``
+        below 2 blocks or without rows): always the delete-one-block jackknife (both sets of a
+        block left out together), clamped at 0, whatever ``config.method`` says.
+
+        Why not the bootstrap: a resample repeats blocks, and repeated feature rows act as fewer
+        rows, so the Fréchet distance of a resample is biased upwards by the estimator's
+        small-sample bias and spread too widely. Measured on Gaussian features with block effects
+        (D = 32, 24 blocks of 18 rows, 150 simulated test sets; ``docs/metrics.md``): BCa and
+        percentile intervals never covered the estimator's mean, the bootstrap spread was 2.9x
+        the true one, and the jackknife interval covered it 97% of the time at 1.4x the ideal
+        width.
+        """
+        config = config or IntervalConfig()
+        found = self.block_statistic()
+        if found is None:
+            return None
+        statistic, num = found
+        found = jackknife_interval(statistic, num, config.confidence)
+        return None if found is None else (max(found[0], 0.0), found[1])

@@ -1,9 +1,14 @@
 """The FGD evaluator: a motion autoencoder whose encoder features define the Frechet Gesture Distance.
 
 It is trained on its own (``globaldiff-train task=evaluator``) on every training speaker, never shared
-with the VAE of ``L_m``, so the generator is never optimised against its own metric. Input is a
-32-frame chunk of 55 joint rotations in *local* 6D (330 values per frame) whatever representation
-a generator uses, so global and local models are measured with the same ruler.
+with the VAE of ``L_m``, so the generator is never optimised against its own metric. Input is the
+55 joint rotations in *local* 6D (330 values per frame) whatever representation a generator
+uses, so global and local models are measured with the same ruler.
+
+Like EMAGE's ``AESKConv_240_100`` (the encoder of the BEAT2 tables), the encoder runs over a whole
+sequence and halves time four times, so it gives **one feature row per 16 frames**, each with the
+context of its neighbours (receptive field of about 3 s): a 64 s recording gives 119 rows, where
+32-frame chunks gave 59, and the rows describe motion in context rather than isolated snippets.
 """
 
 from __future__ import annotations
@@ -11,10 +16,11 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-__all__ = ["CHUNK_FRAMES", "EVALUATOR_INPUT_DIM", "MotionAutoencoder"]
+__all__ = ["EVALUATOR_INPUT_DIM", "ROW_FRAMES", "MotionAutoencoder"]
 
-CHUNK_FRAMES = 32
 EVALUATOR_INPUT_DIM = 330
+# Frames per feature row: 2 ** downsamplings.
+ROW_FRAMES = 16
 
 
 class _ResidualConv(nn.Module):
@@ -30,29 +36,31 @@ class _ResidualConv(nn.Module):
 
 
 class MotionAutoencoder(nn.Module):
-    """``(B, 32, 330)`` normalised local 6D -> features ``(B, feature_dim)`` -> reconstruction.
+    """``(B, T, 330)`` local 6D (as the evaluator module normalises it) -> features
+    ``(B, T // 16, feature_dim)`` -> reconstruction ``(B, T, 330)``; ``T`` a multiple of 16.
 
-    The encoder halves time three times (32 -> 4 steps); the feature is the flattened 4-step code,
-    ``feature_dim = 4 * code_channels``.
+    Encoder: a convolution, then four times (residual block, stride-2 convolution), then a 1x1
+    projection to ``feature_dim`` channels; the decoder mirrors it with transposed convolutions.
     """
 
     def __init__(
-        self, input_dim: int = EVALUATOR_INPUT_DIM, width: int = 256, code_channels: int = 32
+        self, input_dim: int = EVALUATOR_INPUT_DIM, width: int = 128, feature_dim: int = 16
     ) -> None:
         super().__init__()
-        self.config = {"input_dim": input_dim, "width": width, "code_channels": code_channels}
-        self.feature_dim = 4 * code_channels
+        self.config = {"input_dim": input_dim, "width": width, "feature_dim": feature_dim}
+        self.feature_dim = int(feature_dim)
+        self.row_frames = ROW_FRAMES
         layers: list[nn.Module] = [nn.Conv1d(input_dim, width, 3, padding=1), nn.LeakyReLU(0.2)]
-        for _ in range(3):
+        for _ in range(4):
             layers += [
                 _ResidualConv(width),
                 nn.Conv1d(width, width, 4, stride=2, padding=1),
                 nn.LeakyReLU(0.2),
             ]
-        layers += [nn.Conv1d(width, code_channels, 1)]
+        layers += [nn.Conv1d(width, feature_dim, 1)]
         self.encoder = nn.Sequential(*layers)
-        up: list[nn.Module] = [nn.Conv1d(code_channels, width, 1), nn.LeakyReLU(0.2)]
-        for _ in range(3):
+        up: list[nn.Module] = [nn.Conv1d(feature_dim, width, 1), nn.LeakyReLU(0.2)]
+        for _ in range(4):
             up += [
                 nn.ConvTranspose1d(width, width, 4, stride=2, padding=1),
                 nn.LeakyReLU(0.2),
@@ -61,14 +69,18 @@ class MotionAutoencoder(nn.Module):
         up += [nn.Conv1d(width, input_dim, 3, padding=1)]
         self.decoder = nn.Sequential(*up)
 
-    def features(self, chunks: torch.Tensor) -> torch.Tensor:
-        """``(B, 32, input_dim)`` -> ``(B, feature_dim)``."""
-        if chunks.shape[1] != CHUNK_FRAMES:
+    def _check(self, frames: torch.Tensor) -> None:
+        if frames.ndim != 3 or frames.shape[1] % self.row_frames:
             raise ValueError(
-                f"evaluator chunks must have {CHUNK_FRAMES} frames, got shape {tuple(chunks.shape)}"
+                f"evaluator input must be (B, T, {self.config['input_dim']}) with T a multiple of "
+                f"{self.row_frames}, got shape {tuple(frames.shape)}"
             )
-        return self.encoder(chunks.transpose(1, 2)).flatten(1)
 
-    def forward(self, chunks: torch.Tensor) -> torch.Tensor:
-        code = self.encoder(chunks.transpose(1, 2))
-        return self.decoder(code).transpose(1, 2)
+    def features(self, frames: torch.Tensor) -> torch.Tensor:
+        """``(B, T, input_dim)`` -> ``(B, T // 16, feature_dim)``."""
+        self._check(frames)
+        return self.encoder(frames.transpose(1, 2)).transpose(1, 2)
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        self._check(frames)
+        return self.decoder(self.encoder(frames.transpose(1, 2))).transpose(1, 2)

@@ -1,0 +1,22 @@
+# How every evaluation measures: the evaluation after training, callbacks=evaluation and
+# globaldiff-eval all read this group (docs/metrics.md has every definition).
+# beat2: PantoMatrix emage_evaltools exactly (the published BEAT2 tables); strict: BeatAlign tests
+# a motion beat's speed threshold at the beat's own frame, not 2 s earlier.
+protocol: beat2
+# BeatAlign's per-joint speed normaliser: auto (BEAT2: mean_vel_smplxflame_30.npy next to the
+# corpus or the rest-joint table, else an error; the synthetic corpus: its training split's mean
+# speeds), train (the training split's), or the path of BEAT2's mean_vel_smplxflame_30.npy.
+mean_speed: auto
+# A local SMPL-X model folder (smplx/SMPLX_NEUTRAL_2020.npz; the [smplx] extra): face MSE/LVD on
+# mesh vertices, and BeatAlign/diversity positions on SMPL-X's rest joints, with each recording's
+# betas; null: face errors on the 100 expression coefficients, the body on the speakers' rest joints.
+face_model_path: null
+# The resampling unit of every interval: fixed-length blocks of each recording, in seconds.
+block_seconds: 10.0
+# 95% intervals: a delete-one-block jackknife (t quantile); bca or percentile use scipy's bootstrap
+# (resamples, seed) for every metric but FGD, which always uses the jackknife (docs/metrics.md).
+interval:
+  method: jackknife
+  confidence: 0.95
+  resamples: 1000
+  seed: 0

@@ -1,0 +1,14 @@
+# How the shared "auto" VAE and FGD evaluator are trained (trainer settings) and where they live;
+# read by globaldiff-train and, for evaluator_ckpt_path=auto, by globaldiff-eval.
+dir: ${paths.cache_dir}/pretrained
+seed: 0
+vae:
+  max_epochs: 12
+  max_steps: -1
+evaluator:
+  # Step-based, to a validation-reconstruction plateau: validate every 100 steps and stop when
+  # val/loss has not improved for task.early_stopping.patience validations (max 3000 steps).
+  max_epochs: -1
+  max_steps: 3000
+  val_check_interval: 100
+  check_val_every_n_epoch: null
