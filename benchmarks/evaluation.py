@@ -2,7 +2,7 @@
 
     python benchmarks/evaluation.py [--model small] [--steps 5] [--json F]
 
-Times one evaluation of the whole validation split (streaming generation with 5 midpoint steps,
+Times one evaluation of the whole validation split (streaming generation with 5 steps of the default sampler,
 FGD features, BeatAlign with librosa onsets, diversity, jitter, face errors, baselines), the 95%
 intervals over 10 s blocks on top of it, and one training epoch of the same small generator at the
 default batch size, and reports the FGD state's memory.
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> dict:
         "num_frames": results["num_frames"],
     }
     print(
-        f"evaluation of the synthetic validation split, {args.model} generator, {args.steps} midpoint steps, {torch.get_num_threads()} threads"
+        f"evaluation of the synthetic validation split, {args.model} generator, {args.steps} sampler steps, {torch.get_num_threads()} threads"
     )
     print(
         f"  validation split                 {len(recordings)} sequences, {seconds:.1f} s of audio"

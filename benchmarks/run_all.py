@@ -35,7 +35,7 @@ from rich.table import Table
 from globaldiff.utils.io import atomic_output
 
 BENCH_DIR = Path(__file__).resolve().parent
-NAMES = ("kinematics", "training", "data", "angular", "streaming", "evaluation")
+NAMES = ("kinematics", "training", "data", "angular", "streaming", "evaluation", "generate_cli")
 # Benchmarks with a device of their own; the others (data, evaluation) run on the CPU.
 ON_DEVICE = {"kinematics", "training", "angular", "streaming"}
 
@@ -90,6 +90,10 @@ def benchmark_args(name: str, quick: bool, device: str) -> list[str]:
         return [*sizes, "--precision", *precisions, "--device", device]
     if name == "evaluation":
         return ["--minutes", "3", "--eval-minutes", "1", "--steps", "1"] if quick else []
+    if name == "generate_cli":  # whole globaldiff-generate processes; start-up cancels out
+        if quick:
+            return ["--model", "small", "--seconds", "1", "2", "--precision", "32"]
+        return ["--seconds", "10", "130", "--precision", "auto", "32"]
     raise ValueError(f"unknown benchmark {name!r}")
 
 
@@ -291,6 +295,25 @@ def _evaluation(f: dict) -> list[Row]:
     ]
 
 
+def _generate_cli(f: dict) -> list[Row]:
+    paper = f["model"] == "paper"
+    short, long = f["seconds"]
+    rows = []
+    for precision, run in f.items():
+        if not isinstance(run, dict) or "rtf" not in run:
+            continue
+        rows.append(
+            (
+                f"globaldiff-generate RTF {f['model']} precision={precision} "
+                f"({long:g} s - {short:g} s of speech)",
+                _num(run["rtf"], ".3f"),
+                "<= 0.2" if paper else "(paper size)",
+                run["rtf"] <= 0.2 if paper else None,
+            )
+        )
+    return rows
+
+
 HEADLINES: dict[str, Callable[[dict], list[Row]]] = {
     "kinematics": _kinematics,
     "training": _training,
@@ -298,6 +321,7 @@ HEADLINES: dict[str, Callable[[dict], list[Row]]] = {
     "angular": _angular,
     "streaming": _streaming,
     "evaluation": _evaluation,
+    "generate_cli": _generate_cli,
 }
 
 

@@ -5,7 +5,7 @@
 
 The generator is built as in ``benchmarks/training.py`` (random weights, no guidance) and streams
 random 30 fps audio features window by window (60 frames, 52 new per window) with ``--steps``
-midpoint steps. Start-up is excluded: one warm-up call on a 2 s clip first (model caches, the
+steps of the default (official) sampler. Start-up is excluded: one warm-up call on a 2 s clip first (model caches, the
 bfloat16 copy of the network, allocator). Per duration: wall seconds, real-time factor RTF =
 wall / audio seconds, seconds per audio-minute, and the peak resident-memory growth during the
 call (RSS sampled every 50 ms with psutil; without psutil the ``ru_maxrss`` delta, which only
@@ -125,9 +125,7 @@ def stream(
     audio = audio.to(device)  # made before the memory baseline: the input is not the call's cost
     speaker = torch.tensor([2], device=device)
     out, wall, rss, cuda_mb = _timed_call(
-        lambda: module.generate(
-            audio, speaker, precision=precision, steps=steps, solver="midpoint"
-        ),
+        lambda: module.generate(audio, speaker, precision=precision, steps=steps),
         device,
     )
     assert out["motion"].shape[1] == frames
@@ -151,8 +149,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--durations", type=float, nargs="+", default=[10.0, 60.0, 600.0], help="audio seconds"
     )
-    parser.add_argument("--steps", type=int, default=5, help="midpoint steps per window")
-    parser.add_argument("--precision", nargs="+", default=["32", "bf16"], choices=["32", "bf16"])
+    parser.add_argument(
+        "--steps", type=int, default=5, help="sampler steps per window (2 network evaluations each)"
+    )
+    parser.add_argument(
+        "--precision", nargs="+", default=["32", "bf16"], choices=["32", "bf16", "auto"]
+    )
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
@@ -160,7 +162,8 @@ def main(argv: list[str] | None = None) -> dict:
     device = torch.device(args.device)
     durations = sorted(set(args.durations))
     print(
-        f"streaming generation, {args.model} generator, {args.steps} midpoint steps, {device}, "
+        f"streaming generation, {args.model} generator, {args.steps} steps of the default sampler "
+        f"(filter, 50/50 joins), {device}, "
         f"{torch.get_num_threads()} threads, torch {torch.__version__}, memory: {PeakRSS.method}"
     )
     module = _generator(args.model, device)
@@ -168,7 +171,7 @@ def main(argv: list[str] | None = None) -> dict:
         "model": args.model,
         "device": str(device),
         "steps": args.steps,
-        "solver": "midpoint",
+        "solver": module.flow.solver,
         "threads": torch.get_num_threads(),
         "memory_method": PeakRSS.method,
         "precisions": {},

@@ -5,7 +5,7 @@
 1. Training step (forward, backward, AdamW) for the small and the paper size, with ``L_simple``
    alone and with every constraint on (positions, anchors, angular matrix, seed, and ``L_m``
    through a frozen VAE of the same size). Goal at paper size: the constraints add <= 25%.
-2. Streaming generation at paper size, 5 midpoint steps (10 network evaluations per window of
+2. Streaming generation at paper size, 5 sampler steps (10 network evaluations per window of
    60 frames, 52 new), no guidance, in float32 and with the bfloat16 copy of the network; real-time
    factor = compute time / audio duration, start-up (model build, first window) excluded.
    Goal: >= 5x faster than real time (RTF <= 0.2) on 2 CPU cores.
@@ -112,7 +112,7 @@ def generation_rtf(seconds: float, precision: str) -> float:
     speaker = torch.tensor([2], device=DEVICE)
     module.generate(audio[:, :60], speaker, precision=precision)  # start-up: first window, caches
     start = time.perf_counter()
-    out = module.generate(audio, speaker, precision=precision, steps=5, solver="midpoint")
+    out = module.generate(audio, speaker, precision=precision, steps=5)
     if DEVICE.type == "cuda":
         torch.cuda.synchronize()
     elapsed = time.perf_counter() - start

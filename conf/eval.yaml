@@ -22,9 +22,19 @@ pred_dir: null
 evaluator_ckpt_path: auto
 split: val
 seed: 0
-# Generator mode: solver steps (null: the checkpoint's own, 5 midpoint by default) and precision.
+# Generator mode: solver steps (null: the checkpoint's own) and precision. Evaluation samples in
+# float32 whatever the hardware, so metrics do not depend on it (recorded in metrics.json).
 steps: null
 precision: "32"
+# Other generation settings than the checkpoint's (null: its own), e.g. sampling.smoothing_window=0
+# for no filter (docs/official-recipe.md); recorded in metrics.json.
+sampling:
+  smoothing_window: null     # 0: no window filter (7: the official one)
+  smoothing_polyorder: null
+  join: null                 # average (official) or crossfade
+  solver: null               # reinterpolate (official), midpoint or euler
+  seed_blend: null           # 0.5 (official), 0: off
+  use_ema: null              # false: the trained weights instead of their moving average
 # Files mode: a prediction must cover at least this share of its recording's frames.
 min_coverage: 0.9
 max_sequences: null

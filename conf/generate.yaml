@@ -16,10 +16,19 @@ render: true
 # Also an animated GIF (15 fps, half size).
 gif: false
 seed: 0
-# Solver steps and guidance (null: the checkpoint's own) and sampling precision ("32" or "bf16").
+# Solver steps and guidance (null: the checkpoint's own) and sampling precision: "32", "bf16", or
+# "auto" (bf16 where the CPU has bf16 units, AVX512-BF16 or AMX, or the GPU supports it; else 32).
 steps: null
 guidance_scale: null
-precision: "32"
+precision: auto
+# Other generation settings than the checkpoint's (null: its own), as in globaldiff-eval.
+sampling:
+  smoothing_window: null     # 0: no window filter (7: the official one)
+  smoothing_polyorder: null
+  join: null                 # average (official) or crossfade
+  solver: null               # reinterpolate (official), midpoint or euler
+  seed_blend: null           # 0.5 (official), 0: off
+  use_ema: null              # false: the trained weights instead of their moving average
 # A BEAT2 npz whose first 8 frames seed the first window (and whose betas go into the output);
 # null: the training mean pose and neutral betas.
 seed_npz: null

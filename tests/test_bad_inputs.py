@@ -296,6 +296,31 @@ EVALUATION_CASES = {
         ),
         r"unknown metrics protocol 'emage': choose one of \['beat2', 'strict'\]",
     ),
+    "unknown sampling setting": (
+        lambda tmp: (
+            lambda: __import__("globaldiff.lightning").lightning.GlobalDiffModule.load_for_sampling(
+                tmp / "c.ckpt", {"smoothing": 7}
+            )
+        ),
+        r"unknown sampling settings \['smoothing'\]: choose among \['join', 'seed_blend', ",
+    ),
+    "unknown solver": (
+        lambda tmp: lambda: __import__("globaldiff.flow").flow.FlowMatching(solver="rk4"),
+        r"solver must be one of \('reinterpolate', 'midpoint', 'euler'\), got 'rk4'",
+    ),
+    "expression input without a face branch": (
+        lambda tmp: (
+            lambda: __import__("globaldiff.lightning").lightning.GlobalDiffModule(
+                __import__("globaldiff.models").models.TwoStreamFlowNet(
+                    8, width=16, depth=1, heads=2
+                ),
+                None,
+                __import__("globaldiff.losses").losses.ConstraintLosses(latent=0),
+            )
+        ),
+        r"the network takes 100 face expression channels per frame .*: give it a face branch "
+        r"with expression_dim=100 \(model\.face\), or set model\.generator\.expression_dim=0",
+    ),
 }
 
 

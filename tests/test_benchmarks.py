@@ -90,3 +90,30 @@ def test_run_all_writes_machine_and_figures(tmp_path, capsys):
     _check_angular(saved["benchmarks"]["angular"], [55, 110, 220])
     assert saved["summary"] and all(row["benchmark"] == "angular" for row in saved["summary"])
     assert "GlobalDiff benchmarks" in capsys.readouterr().out
+
+
+def test_generate_cli_benchmark_times_whole_processes():
+    result = _benchmark("generate_cli").main(
+        ["--model", "small", "--seconds", "1", "2", "--precision", "32"]
+    )
+    walls = result["32"]["wall_seconds"]
+    assert set(walls) == {1.0, 2.0} and all(_positive(w) for w in walls.values())
+    assert math.isfinite(result["32"]["rtf"])
+
+
+def test_official_recipe_rows_from_run_directories(tmp_path):
+    split = {
+        "jitter": 3.0, "gt_jitter": 2.0, "diversity": 4.0, "gt_diversity": 5.0, "fgd": 40.0,
+        "fgd_ci": [10.0, 70.0], "mean_pose_fgd": 400.0, "random_clip_fgd": 1.0,
+        "beat_align": 0.7, "gt_beat_align": 0.75,
+    }  # fmt: skip
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "results.json").write_text(json.dumps({"splits": {"test": split}}))
+    rows = _benchmark("official_recipe").main(
+        ["runs", f"baseline={run}", "--out", str(tmp_path / "rows.csv")]
+    )
+    (row,) = rows
+    assert row["row"] == "baseline" and row["jitter_ratio"] == 1.5
+    assert row["diversity_ratio"] == 0.8 and row["fgd_vs_mean_pose"] == 0.1
+    assert (tmp_path / "rows.csv").read_text().startswith("row,jitter_ratio")

@@ -99,6 +99,24 @@ def test_evaluate_writes_every_metric(tmp_path, checkpoints, capsys):
     rows, frames, sequences = written["fgd_rows"], written["num_frames"], written["num_sequences"]
     assert frames // 16 - sequences <= rows <= frames // 16
     assert written["interval"]["blocks"] >= written["num_sequences"]
+    # the sampler it ran with (the checkpoint's: the official one) and its fixed precision
+    assert written["precision"] == "32"
+    assert written["sampling"]["smoothing_window"] == 7 and written["sampling"]["join"] == "average"
+    assert written["sampling"]["solver"] == "reinterpolate"
+
+
+def test_evaluate_samples_with_other_settings_on_request(tmp_path, checkpoints):
+    from globaldiff.cli.eval import evaluate
+
+    extra = ["sampling.smoothing_window=0", "sampling.solver=midpoint", "sampling.join=crossfade"]
+    plain = evaluate(_eval_config(tmp_path / "plain", checkpoints, extra))
+    official = evaluate(_eval_config(tmp_path / "official", checkpoints))
+    written = json.loads((tmp_path / "plain" / "run" / "metrics.json").read_text())
+    assert (written["sampling"]["smoothing_window"], written["sampling"]["solver"]) == (
+        0,
+        "midpoint",
+    )
+    assert official["jitter"] < plain["jitter"]  # the window filter smooths the motion
 
 
 def _write_predictions(folder: Path, recordings, names: str = "{}", noise: float = 0.0):

@@ -117,10 +117,21 @@ def test_seed_npz_seeds_the_first_frames_and_gives_betas(generator, tmp_path, be
     result = generator(audio, 2, seed_npz=beat2_npz)
     truth = load_beat2_motion(beat2_npz)
     np.testing.assert_allclose(result.betas, truth.betas)
-    # The stream starts from the seed (cross-faded 8/9 seed at frame 0), not from the mean pose.
-    unseeded = generator(audio, 2)
-    seeded_error = np.linalg.norm(result.poses[0] - truth.poses[0].reshape(-1))
-    assert seeded_error < 0.5 * np.linalg.norm(unseeded.poses[0] - truth.poses[0].reshape(-1))
+    module, flow = generator.module, generator.module.flow
+    try:
+        # Official joins keep the first window's frames, which the sampler pulls towards the seed
+        # (seed_blend); at full blending they are the seed itself, and the filter leaves them.
+        flow.seed_blend = 1.0
+        exact = generator(audio, 2, seed_npz=beat2_npz)
+        np.testing.assert_allclose(exact.poses[:8], truth.poses[:8].reshape(8, -1), atol=2e-3)
+        np.testing.assert_allclose(exact.trans[:8], truth.trans[:8], atol=1e-5)
+        # Cross-faded joins without blending: 8/9 seed at frame 0, not the mean pose.
+        flow.seed_blend, module.hparams.join = 0.0, "crossfade"
+        faded, unseeded = generator(audio, 2, seed_npz=beat2_npz), generator(audio, 2)
+        seeded_error = np.linalg.norm(faded.poses[0] - truth.poses[0].reshape(-1))
+        assert seeded_error < 0.5 * np.linalg.norm(unseeded.poses[0] - truth.poses[0].reshape(-1))
+    finally:
+        flow.seed_blend, module.hparams.join = 0.5, "average"
 
 
 @pytest.mark.parametrize(

@@ -22,7 +22,7 @@ def _motion(kind: str, batch=2, frames=12, seed=0):
 
 
 def _call(losses, rep, pred, target, rest):
-    return losses(pred, target, pred, target, target[:, :8], rest, rep)
+    return losses(pred, target, pred, target, 8, rest, rep)
 
 
 def _fake_vae(frames):
@@ -30,10 +30,11 @@ def _fake_vae(frames):
     return [pooled[..., :16], pooled.unflatten(1, (-1, 2)).mean(2)[..., :16]]
 
 
+@pytest.mark.parametrize("merge_anchors", [True, False])
 @pytest.mark.parametrize("kind", ["global", "local"])
-def test_every_term_is_zero_at_ground_truth_and_positive_away(kind):
+def test_every_term_is_zero_at_ground_truth_and_positive_away(kind, merge_anchors):
     rep, target, rest = _motion(kind)
-    losses = ConstraintLosses()
+    losses = ConstraintLosses(merge_anchors=merge_anchors)
     losses.set_vae_encoder(_fake_vae)
     at_truth = _call(losses, rep, target.clone(), target, rest)
     assert set(at_truth) == {"loss", *ConstraintLosses.TERMS}
@@ -49,7 +50,7 @@ def test_weights_switch_terms_off_and_weight_the_total():
     rep, target, rest = _motion("global")
     noisy = target + 0.05 * torch.randn_like(target)
     only_simple = _call(
-        ConstraintLosses(position=0, anchor=0, angular=0, latent=0, seed=0),
+        ConstraintLosses(position=0, anchor=0, angular=0, latent=0, geodesic=0, seed=0),
         rep,
         noisy,
         target,
@@ -57,7 +58,7 @@ def test_weights_switch_terms_off_and_weight_the_total():
     )
     assert set(only_simple) == {"loss", "simple"}
     doubled = _call(
-        ConstraintLosses(simple=2, position=0, anchor=0, angular=0, latent=0, seed=0),
+        ConstraintLosses(simple=2, position=0, anchor=0, angular=0, latent=0, geodesic=0, seed=0),
         rep,
         noisy,
         target,
@@ -96,3 +97,49 @@ def test_geometry_uses_the_representations_own_kinematics():
             54,
             54,
         )
+
+
+def test_merged_anchors_are_the_official_mean_over_all_points_with_their_dynamics():
+    """anchor=1: one smooth-L1 over the 55 joints and 330 anchors, positions + 10 x (vel + acc)
+    over all 385 points; anchor=0: the joints alone (the ablation row "global")."""
+    import torch.nn.functional as F
+
+    rep, target, rest = _motion("global")
+    noisy = target + 0.05 * torch.randn_like(target)
+    off = dict(simple=0, angular=0, latent=0, geodesic=0, seed=0)
+    got = _call(ConstraintLosses(**off), rep, noisy, target, rest)
+    pred_geo, true_geo = MotionGeometry(noisy, rest, rep), MotionGeometry(target, rest, rep)
+    p = torch.cat((pred_geo.positions, pred_geo.anchors.flatten(-3, -2)), dim=-2)
+    q = torch.cat((true_geo.positions, true_geo.anchors.flatten(-3, -2)), dim=-2)
+
+    def official(p, q):
+        d = [F.smooth_l1_loss(p.diff(n=n, dim=1), q.diff(n=n, dim=1), beta=0.02) for n in (1, 2)]
+        return F.smooth_l1_loss(p, q, beta=0.02) + 10 * (d[0] + d[1])
+
+    torch.testing.assert_close(got["position"], official(p, q))
+    torch.testing.assert_close(got["loss"], official(p, q))  # the anchors counted once
+    torch.testing.assert_close(got["anchor"], official(p[..., 55:, :], q[..., 55:, :]))
+    no_anchor = _call(ConstraintLosses(anchor=0, **off), rep, noisy, target, rest)
+    torch.testing.assert_close(no_anchor["loss"], official(p[..., :55, :], q[..., :55, :]))
+    # the leaf joints' rotations reach the merged term through their anchors' dynamics
+    leaf_only = target.clone()
+    leaf_only[..., 22 * 6 : 23 * 6] += 0.05  # jaw (a leaf): its position does not move
+    assert _call(ConstraintLosses(anchor=0, **off), rep, leaf_only, target, rest)["loss"] < 1e-6
+    assert _call(ConstraintLosses(**off), rep, leaf_only, target, rest)["loss"] > 1e-5
+
+
+def test_geodesic_and_seed_terms_follow_the_official_definitions():
+    from globaldiff.kinematics import geodesic_angle
+
+    rep, target, rest = _motion("global")
+    noisy = target + 0.05 * torch.randn_like(target)
+    off = dict(simple=0, position=0, anchor=0, angular=0, latent=0)
+    got = _call(ConstraintLosses(**off), rep, noisy, target, rest)
+
+    def distance(a, b):
+        angle = geodesic_angle(rep.rotations(a), rep.rotations(b)).mean()
+        return angle + (rep.split(a)[1] - rep.split(b)[1]).abs().mean()
+
+    torch.testing.assert_close(got["geodesic"], distance(noisy, target))
+    torch.testing.assert_close(got["seed"], distance(noisy[:, :8], target[:, :8]))
+    torch.testing.assert_close(got["loss"], 1e-3 * got["geodesic"] + 0.1 * got["seed"])

@@ -15,7 +15,7 @@ window: 60
 stride: 20
 seed_frames: 8
 eval_stride: null
-mirror_prob: 0.5
+mirror_prob: 0.0      # the generator trains unmirrored (official); the VAE and evaluator mirror
 batch_size: 32
 eval_batch_size: null
 num_workers: 0

@@ -2,6 +2,8 @@
 generator:
   _target_: globaldiff.models.generator.TwoStreamFlowNet
   num_speakers: 31
+  expression_dim: 100   # the face branch's (detached) expressions into both streams; 0: none
+  droppable: [speaker]  # what guidance drops (official); [audio, speaker, seed]: everything
   width: 384
   depth: 6
   heads: 8

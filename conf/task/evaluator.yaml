@@ -7,6 +7,9 @@ data_overrides:
   speakers: all
   window: 64
   stride: 16
+  # Mirrored windows, as every evaluator so far was trained (the generator's data no longer
+  # mirrors by default): keeps the ruler, and its cached checkpoint, unchanged.
+  mirror_prob: 0.5
 # The plateau: stop when val/loss (about the unexplained share of the variance) has not improved by
 # min_delta for patience validations (pretrain.evaluator validates every 100 steps). Measured on
 # the synthetic corpus: about 0.24 after 1100 steps, 0.22-0.24 from there on (docs/metrics.md).

@@ -5,8 +5,20 @@ Path: ``x_t = (1 - (1 - sigma) t) x0 + t x1`` with ``x0 ~ N(0, I)``, ``t ~ U(0, 
 
     v(x_t, t) = (x1_hat - (1 - sigma) x_t) / (1 - (1 - sigma) t)
 
-Samplers integrate from ``t = 0`` to ``1`` with Euler or midpoint steps (default 5 midpoint
-steps, i.e. 10 network evaluations), deterministic for a given generator.
+Samplers, all deterministic for a given generator:
+
+- ``reinterpolate`` (default, the official GlobalDiff sampler, which its code calls "midpoint"):
+  each of the ``steps`` steps predicts ``x1`` at its start and at its midpoint, and each time
+  re-interpolates ``x_t`` on the straight path from the *fixed* initial noise ``x0`` to that
+  prediction; the result is the last prediction itself. 2 network evaluations per step.
+- ``midpoint``: a true midpoint ODE step on ``v``; its last step returns
+  ``2 x1_hat(0.9) - x1_hat(0.8)``-like extrapolations, which about doubles independent prediction
+  errors (measured in docs/official-recipe.md). 2 evaluations per step.
+- ``euler``: one evaluation per step.
+
+With ``seed_blend > 0`` (default 0.5, the official code) every prediction's first seed frames are
+pulled towards the seed the window was given, ``x1_hat[:, :S] = (1 - w) x1_hat[:, :S] + w seed``,
+before the solver uses it: the window then starts where the previous one ended.
 """
 
 from __future__ import annotations
@@ -15,7 +27,7 @@ from collections.abc import Callable
 
 import torch
 
-__all__ = ["FlowMatching", "overlap_windows", "stream_windows"]
+__all__ = ["JOINS", "FlowMatching", "overlap_windows", "savgol_smooth", "stream_windows"]
 
 Denoiser = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # (x_t, t (B,)) -> x1_hat
 
@@ -23,14 +35,33 @@ Denoiser = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]  # (x_t, t (B,))
 class FlowMatching:
     """The probability path, its training sample and the ODE samplers."""
 
-    SOLVERS = ("euler", "midpoint")
+    SOLVERS = ("reinterpolate", "midpoint", "euler")
 
-    def __init__(self, sigma_min: float = 1e-3, steps: int = 5, solver: str = "midpoint") -> None:
+    def __init__(
+        self,
+        sigma_min: float = 1e-3,
+        steps: int = 5,
+        solver: str = "reinterpolate",
+        seed_blend: float = 0.5,
+    ) -> None:
         if solver not in self.SOLVERS:
             raise ValueError(f"solver must be one of {self.SOLVERS}, got {solver!r}")
         if steps < 1:
             raise ValueError(f"steps must be >= 1, got {steps}")
+        if not 0.0 <= seed_blend <= 1.0:
+            raise ValueError(f"seed_blend must be in [0, 1], got {seed_blend}")
         self.sigma_min, self.steps, self.solver = sigma_min, steps, solver
+        self.seed_blend = seed_blend
+
+    @property
+    def config(self) -> dict[str, float | int | str]:
+        """The constructor arguments (saved in generator checkpoints)."""
+        return {
+            "sigma_min": self.sigma_min,
+            "steps": self.steps,
+            "solver": self.solver,
+            "seed_blend": self.seed_blend,
+        }
 
     def _bcast(self, t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
         return t.reshape(-1, *([1] * (like.ndim - 1)))
@@ -58,21 +89,80 @@ class FlowMatching:
         generator: torch.Generator | None = None,
         steps: int | None = None,
         solver: str | None = None,
+        seed: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Integrate the ODE from noise of ``shape``; returns the sample at ``t = 1``."""
+        """Integrate from noise of ``shape`` ``(B, T, D)``; returns the sample at ``t = 1``.
+
+        ``seed`` ``(B, S, D)``, in the network's space, is what every prediction's first ``S``
+        frames are blended towards (``seed_blend``); ``None``: no blending.
+        """
         steps, solver = steps or self.steps, solver or self.solver
         if solver not in self.SOLVERS:
             raise ValueError(f"solver must be one of {self.SOLVERS}, got {solver!r}")
-        x = torch.randn(shape, device=device, generator=generator)
+        if seed is not None and self.seed_blend > 0:
+            frames, weight, raw_denoise = seed.shape[1], self.seed_blend, denoise
+
+            def denoise(x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+                x1_hat = raw_denoise(x_t, t).clone()
+                x1_hat[:, :frames] = torch.lerp(x1_hat[:, :frames], seed.to(x1_hat.dtype), weight)
+                return x1_hat
+
+        x0 = torch.randn(shape, device=device, generator=generator)
         batch, dt = shape[0], 1.0 / steps
+
+        def at(time: float) -> torch.Tensor:
+            return torch.full((batch,), time, device=device)
+
+        x = x0
+        if solver == "reinterpolate":
+            x1_hat = x0
+            for k in range(steps):
+                t_mid, t_end = (k + 0.5) * dt, (k + 1) * dt
+                x1_hat = denoise(x, at(k * dt))
+                x = self.interpolate(x0, x1_hat, at(t_mid))
+                x1_hat = denoise(x, at(t_mid))
+                x = self.interpolate(x0, x1_hat, at(t_end))
+            return x1_hat
         for k in range(steps):
-            t = torch.full((batch,), k * dt, device=device)
+            t = at(k * dt)
             v = self.velocity(x, denoise(x, t), t)
             if solver == "midpoint":
                 x_mid, t_mid = x + 0.5 * dt * v, t + 0.5 * dt
                 v = self.velocity(x_mid, denoise(x_mid, t_mid), t_mid)
             x = x + dt * v
         return x
+
+
+def savgol_smooth(
+    frames: torch.Tensor, window_length: int = 7, polyorder: int = 2, start: int = 0
+) -> torch.Tensor:
+    """Savitzky-Golay smoothing along time of ``frames (B, T, C)`` from frame ``start`` on.
+
+    As the official GlobalDiff code filters each generated window: every channel of
+    ``frames[:, start:]`` is convolved with ``scipy.signal.savgol_coeffs(window_length,
+    polyorder)``, and only the frames whose whole window lies inside that range are replaced, so
+    the first and last ``window_length // 2`` frames of the range keep their values. Returns a new
+    tensor; a range shorter than the window is returned unchanged.
+    """
+    from scipy.signal import savgol_coeffs
+
+    if window_length % 2 != 1 or window_length <= polyorder:
+        raise ValueError(
+            f"window_length must be odd and > polyorder, got {window_length}, {polyorder}"
+        )
+    out = frames.clone()
+    part = frames[:, start:]
+    if part.shape[1] < window_length:
+        return out
+    kernel = torch.as_tensor(savgol_coeffs(window_length, polyorder), dtype=frames.dtype)
+    batch, length, channels = part.shape
+    signal = part.transpose(1, 2).reshape(batch * channels, 1, length)
+    smooth = torch.nn.functional.conv1d(signal, kernel.to(frames.device).flip(0)[None, None])
+    half = window_length // 2
+    out[:, start + half : start + length - half] = smooth.reshape(batch, channels, -1).transpose(
+        1, 2
+    )
+    return out
 
 
 def _window_plan(inputs: torch.Tensor, window: int, overlap: int):
@@ -95,6 +185,9 @@ WindowGenerator = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 # (audio window (B, W, F), seed (B, S, D)) -> motion window (B, W, D), seed frames included
 
 
+JOINS = ("average", "crossfade")
+
+
 def stream_windows(
     generate_window: WindowGenerator,
     audio: torch.Tensor,
@@ -102,23 +195,34 @@ def stream_windows(
     window: int = 60,
     seed_frames: int = 8,
     progress: bool = False,
+    join: str = "average",
+    postprocess: Callable[[torch.Tensor], torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Generate motion for audio of any length, window by window.
 
     ``audio`` ``(B, T, F)``, ``seed`` ``(B, S, D)`` (the frames before or at the start), returns
     ``(B, T, D)``, exactly ``T`` frames. Each window of ``window`` frames starts ``window -
-    seed_frames`` after the previous one and is seeded with that one's last ``seed_frames`` frames;
-    in the overlap the two windows are cross-faded linearly, so consecutive windows join without a
-    jump. Audio shorter than a window (or a last window running past the end) is padded by repeating
-    its last frame, and the output is cropped to ``T``. The first window's frames under the seed are
-    cross-faded from the given seed in the same way.
+    seed_frames`` after the previous one and is seeded with that one's last ``seed_frames`` frames.
+    ``postprocess`` (e.g. smoothing and re-orthonormalisation) runs on every generated window
+    before its frames are kept and before the next seed is taken from it.
+
+    ``join`` says how a window's first ``seed_frames`` frames meet the previous window's last ones:
+    ``"average"`` (the official code) takes their 50/50 mean, and keeps the first window's own
+    frames (its sampler already blended them with the given seed); ``"crossfade"`` fades linearly
+    from the previous frames (or the given seed) to the new ones. Audio shorter than a window (or a
+    last window running past the end) is padded by repeating its last frame, and the output is
+    cropped to ``T``.
     """
     if not 0 < seed_frames < window:
         raise ValueError(f"seed_frames must be in [1, window), got {seed_frames}, window {window}")
     if seed.shape[1] != seed_frames:
         raise ValueError(f"seed must have {seed_frames} frames, got {seed.shape[1]}")
+    if join not in JOINS:
+        raise ValueError(f"join must be one of {JOINS}, got {join!r}")
     batch, total, _ = audio.shape
     audio, hop, num_windows, fade = _window_plan(audio, window, seed_frames)
+    if join == "average":
+        fade = torch.full_like(fade, 0.5)
     out = torch.empty(batch, audio.shape[1], seed.shape[-1], device=audio.device, dtype=seed.dtype)
     out[:, :seed_frames] = seed
     from tqdm.auto import tqdm
@@ -127,9 +231,12 @@ def stream_windows(
         start = k * hop
         current_seed = out[:, start : start + seed_frames].clone()
         motion = generate_window(audio[:, start : start + window], current_seed)
-        out[:, start : start + seed_frames] = (1 - fade) * current_seed + fade * motion[
-            :, :seed_frames
-        ]
+        if postprocess is not None:
+            motion = postprocess(motion)
+        head = motion[:, :seed_frames]
+        if not (join == "average" and k == 0):
+            head = torch.lerp(current_seed, head, fade)
+        out[:, start : start + seed_frames] = head
         out[:, start + seed_frames : start + window] = motion[:, seed_frames:]
     return out[:, :total]
 

@@ -86,7 +86,8 @@ class SpeechToMotion:
         module: a trained :class:`~globaldiff.lightning.GlobalDiffModule`.
         audio_encoder: the feature encoder; default: the one saved in the checkpoint.
         steps / guidance_scale: solver steps and guidance (default: the checkpoint's own).
-        precision: ``"32"`` or ``"bf16"`` sampling (see ``GlobalDiffModule.sampling_network``).
+        precision: ``"32"``, ``"bf16"`` or ``"auto"`` (bf16 where the hardware has bf16 units; see
+            ``GlobalDiffModule.sampling_network``).
     """
 
     def __init__(
@@ -113,7 +114,11 @@ class SpeechToMotion:
         self.steps, self.guidance_scale, self.precision = steps, guidance_scale, precision
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, **kwargs: Any) -> SpeechToMotion:
+    def from_checkpoint(
+        cls, path: str | Path, sampling: dict[str, Any] | None = None, **kwargs: Any
+    ) -> SpeechToMotion:
+        """``sampling``: other generation settings than the checkpoint's (filter, joins, solver;
+        see ``GlobalDiffModule.load_for_sampling``)."""
         from .lightning import GlobalDiffModule
 
         path = Path(path)
@@ -123,7 +128,11 @@ class SpeechToMotion:
                 "task=generator run writes checkpoints/last.ckpt)"
             )
         try:
-            module = GlobalDiffModule.load_from_checkpoint(path, map_location="cpu")
+            module = GlobalDiffModule.load_for_sampling(path, sampling, map_location="cpu")
+        except ValueError as error:
+            if "unknown sampling settings" in str(error):
+                raise
+            raise ValueError(f"cannot load {path} as a GlobalDiff generator: {error}") from error
         except Exception as error:
             raise ValueError(f"cannot load {path} as a GlobalDiff generator: {error}") from error
         return cls(module, **kwargs)

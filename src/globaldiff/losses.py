@@ -7,12 +7,21 @@ representation: the additive global form for global rotations, chained FK for lo
 
 | term | paper | what it compares | default weight (official code) |
 |---|---|---|---|
-| ``simple`` | L_simple | normalised frames, MSE | 1 |
+| ``simple`` | L_simple | frames in the network's space (raw by default), MSE | 1 |
 | ``position`` | L_pos | joint positions, smooth-L1 (beta 0.02) + 10 x (velocity + acceleration) | 1 |
-| ``anchor`` | L_j | 6 virtual anchors per joint, smooth-L1 | 1 |
+| ``anchor`` | L_j | 6 virtual anchors per joint, inside the position term (below) | 1 |
 | ``angular`` | L_s | bone-pair cosine matrices, L1 | 1 |
-| ``latent`` | L_m | frozen VAE encoder means at both scales, MSE | 0.2 per scale |
-| ``seed`` | - | the first seed frames against the given seed, MSE | 0.1 |
+| ``latent`` | L_m | frozen VAE encoder means at both scales, smooth-L1 (beta 0.02) | 0.2 per scale |
+| ``geodesic`` | - | rotation angles (radians) + L1 on the root translation, all frames | 1e-3 |
+| ``seed`` | - | the same geodesic + L1 on the first seed frames | 0.1 |
+
+Anchors (``merge_anchors=True``, the official code): the 330 anchors join the 55 joints as points
+of one position term, so the anchors' positions *and* their velocities and accelerations are
+constrained, and with them every joint's orientation, the 15 leaf joints' included. ``anchor`` is
+then the anchors' weight inside that term: each part is a mean over its points, and the term is
+``(55 L_joints + anchor 330 L_anchors) / (55 + anchor 330)``, which is the official mean over all
+385 points at ``anchor=1`` and the joints alone at ``anchor=0`` (the ablation row "global").
+``merge_anchors=False`` keeps L_j a separate, position-only term weighted by ``anchor``.
 """
 
 from __future__ import annotations
@@ -24,13 +33,14 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .kinematics import Skeleton, angular_matrix
+from .kinematics import Skeleton, angular_matrix, geodesic_angle
 from .representation import MotionRepresentation
 
 __all__ = [
     "AnchorLoss",
     "AngularMatrixLoss",
     "ConstraintLosses",
+    "GeodesicLoss",
     "LatentLoss",
     "MotionGeometry",
     "PositionLoss",
@@ -93,33 +103,68 @@ class MotionGeometry:
 
 
 class SimpleLoss(nn.Module):
-    """L_simple: MSE between predicted and true clean samples in normalised space."""
+    """L_simple: MSE between predicted and true clean samples in the network's space (raw frames
+    by default; per-channel normalised ones with ``motion_normalization="channel"``)."""
 
-    def forward(
-        self, pred_normalized: torch.Tensor, target_normalized: torch.Tensor
-    ) -> torch.Tensor:
-        return F.mse_loss(pred_normalized, target_normalized)
+    def forward(self, pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return F.mse_loss(pred, target)
+
+
+def _smooth_l1_with_dynamics(
+    p: torch.Tensor, q: torch.Tensor, beta: float, derivative_weight: float
+) -> torch.Tensor:
+    """Smooth-L1 of points ``(B, T, N, 3)`` plus ``derivative_weight`` x that of their first and
+    second time differences."""
+    loss = F.smooth_l1_loss(p, q, beta=beta)
+    if p.shape[1] > 2 and derivative_weight:
+        velocity = F.smooth_l1_loss(p.diff(dim=1), q.diff(dim=1), beta=beta)
+        acceleration = F.smooth_l1_loss(p.diff(n=2, dim=1), q.diff(n=2, dim=1), beta=beta)
+        loss = loss + derivative_weight * (velocity + acceleration)
+    return loss
 
 
 class PositionLoss(nn.Module):
-    """L_pos: joint positions plus ``derivative_weight`` x (velocity + acceleration), smooth-L1."""
+    """L_pos: joint positions plus ``derivative_weight`` x (velocity + acceleration), smooth-L1.
+
+    :meth:`parts` gives the joints' and the anchors' values separately; :meth:`merged` combines
+    them as the official code's single term over all points (see the module docstring).
+    """
 
     def __init__(self, beta: float = 0.02, derivative_weight: float = 10.0) -> None:
         super().__init__()
         self.beta, self.derivative_weight = beta, derivative_weight
 
     def forward(self, pred: MotionGeometry, target: MotionGeometry) -> torch.Tensor:
-        p, q = pred.positions, target.positions
-        loss = F.smooth_l1_loss(p, q, beta=self.beta)
-        if p.shape[1] > 2 and self.derivative_weight:
-            velocity = F.smooth_l1_loss(p.diff(dim=1), q.diff(dim=1), beta=self.beta)
-            acceleration = F.smooth_l1_loss(p.diff(n=2, dim=1), q.diff(n=2, dim=1), beta=self.beta)
-            loss = loss + self.derivative_weight * (velocity + acceleration)
-        return loss
+        return _smooth_l1_with_dynamics(
+            pred.positions, target.positions, self.beta, self.derivative_weight
+        )
+
+    def parts(
+        self, pred: MotionGeometry, target: MotionGeometry
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(joints, anchors)``: the term over the 55 joints and over their 330 anchors."""
+        p, q = pred.anchors.flatten(-3, -2), target.anchors.flatten(-3, -2)  # (B, T, 330, 3)
+        anchors = _smooth_l1_with_dynamics(p, q, self.beta, self.derivative_weight)
+        return self(pred, target), anchors
+
+    @staticmethod
+    def merged(
+        joints: torch.Tensor,
+        anchors: torch.Tensor,
+        joint_weight: float,
+        anchor_weight: float,
+        num_joints: int = 55,
+        num_anchors: int = 330,
+    ) -> torch.Tensor:
+        """``(wj 55 L_joints + wa 330 L_anchors) / (55 + wa 330)``: the official mean over all 385
+        points at ``wj = wa = 1``, the joints alone at ``wa = 0``."""
+        share = anchor_weight * num_anchors
+        return (joint_weight * num_joints * joints + share * anchors) / (num_joints + share)
 
 
 class AnchorLoss(nn.Module):
-    """L_j: the joint-structure constraint on 6 virtual anchors per joint (orientation as positions)."""
+    """L_j as a separate term (``merge_anchors=False``): the 6 virtual anchors per joint, smooth-L1
+    on their positions only."""
 
     def __init__(self, beta: float = 0.02) -> None:
         super().__init__()
@@ -127,6 +172,23 @@ class AnchorLoss(nn.Module):
 
     def forward(self, pred: MotionGeometry, target: MotionGeometry) -> torch.Tensor:
         return F.smooth_l1_loss(pred.anchors, target.anchors, beta=self.beta)
+
+
+class GeodesicLoss(nn.Module):
+    """Mean rotation angle (radians) between predicted and true rotations, in the representation's
+    own kind, plus L1 on the root translation, over the first ``frames`` frames (all by default).
+    Reads the geometries' cached rotations: no second Gram-Schmidt."""
+
+    def forward(
+        self, pred: MotionGeometry, target: MotionGeometry, frames: int | None = None
+    ) -> torch.Tensor:
+        cut = slice(None, frames)
+        angle = geodesic_angle(pred.rotations[:, cut], target.rotations[:, cut])
+        translation = F.l1_loss(
+            pred.representation.split(pred.frames)[1][:, cut],
+            target.representation.split(target.frames)[1][:, cut],
+        )
+        return angle.mean() + translation
 
 
 class AngularMatrixLoss(nn.Module):
@@ -137,16 +199,21 @@ class AngularMatrixLoss(nn.Module):
 
 
 class LatentLoss(nn.Module):
-    """L_m: MSE between frozen motion-VAE encoder means of prediction and ground truth, per scale.
+    """L_m: smooth-L1 (beta 0.02) between frozen motion-VAE encoder means of prediction and ground
+    truth, per scale.
 
     ``encoder`` maps raw motion ``(B, T, 333)`` to a list of latent means (one per scale); it is
     frozen and gets no gradient, but the prediction does through it. Returns the per-scale losses
     summed, each scale weighted equally (the weight of the term applies per scale).
     """
 
-    def __init__(self, encoder: Callable[[torch.Tensor], list[torch.Tensor]] | None = None) -> None:
+    def __init__(
+        self,
+        encoder: Callable[[torch.Tensor], list[torch.Tensor]] | None = None,
+        beta: float = 0.02,
+    ) -> None:
         super().__init__()
-        self.encoder = encoder
+        self.encoder, self.beta = encoder, beta
 
     def forward(self, pred_raw: torch.Tensor, target_raw: torch.Tensor) -> torch.Tensor:
         if self.encoder is None:
@@ -156,24 +223,32 @@ class LatentLoss(nn.Module):
         with torch.no_grad():
             targets = self.encoder(target_raw)
         preds = self.encoder(pred_raw)
-        return sum(F.mse_loss(p, t) for p, t in zip(preds, targets, strict=True))
+        return sum(
+            F.smooth_l1_loss(p, t, beta=self.beta) for p, t in zip(preds, targets, strict=True)
+        )
 
 
-class SeedLoss(nn.Module):
-    """Seed consistency: the prediction's first frames should reproduce the seed it was given."""
+class SeedLoss(GeodesicLoss):
+    """Seed consistency: the prediction's first ``frames`` frames against the true ones, with the
+    geodesic + translation-L1 distance of :class:`GeodesicLoss`."""
 
-    def forward(self, pred_normalized: torch.Tensor, seed_normalized: torch.Tensor) -> torch.Tensor:
-        return F.mse_loss(pred_normalized[:, : seed_normalized.shape[1]], seed_normalized)
+    def forward(self, pred: MotionGeometry, target: MotionGeometry, frames: int) -> torch.Tensor:
+        return super().forward(pred, target, frames)
 
 
 class ConstraintLosses(nn.Module):
     """All terms with their weights; a weight of 0 switches a term off (it is not even computed).
 
     ``forward`` returns ``{"loss": weighted total, "<term>": unweighted value, ...}`` for the terms
-    that are on. The latent term's weight applies per VAE scale, as in the official code.
+    that are on. The latent term's weight applies per VAE scale, as in the official code. With
+    ``merge_anchors`` (default) ``anchor`` weighs the anchors inside the position term:
+    ``"position"`` is the merged term's value, its share of the total is
+    :meth:`PositionLoss.merged` with ``position`` on the joints' part (so with ``position=0`` the
+    anchors' part still counts), and ``"anchor"`` is the anchors' part alone, logged but not added
+    a second time.
     """
 
-    TERMS = ("simple", "position", "anchor", "angular", "latent", "seed")
+    TERMS = ("simple", "position", "anchor", "angular", "latent", "geodesic", "seed")
 
     def __init__(
         self,
@@ -182,10 +257,12 @@ class ConstraintLosses(nn.Module):
         anchor: float = 1.0,
         angular: float = 1.0,
         latent: float = 0.2,
+        geodesic: float = 1e-3,
         seed: float = 0.1,
         beta: float = 0.02,
         derivative_weight: float = 10.0,
         anchor_distance: float = 0.05,
+        merge_anchors: bool = True,
     ) -> None:
         super().__init__()
         self.weights = {
@@ -194,16 +271,33 @@ class ConstraintLosses(nn.Module):
             "anchor": anchor,
             "angular": angular,
             "latent": latent,
+            "geodesic": geodesic,
             "seed": seed,
         }
         for name, weight in self.weights.items():
             if weight < 0:
                 raise ValueError(f"loss weight {name}={weight} must be >= 0")
-        self.anchor_distance = anchor_distance
-        self.simple_loss, self.seed_loss = SimpleLoss(), SeedLoss()
+        self.anchor_distance, self.merge_anchors = anchor_distance, bool(merge_anchors)
+        self.beta, self.derivative_weight = beta, derivative_weight
+        self.simple_loss, self.seed_loss, self.geodesic_loss = (
+            SimpleLoss(),
+            SeedLoss(),
+            GeodesicLoss(),
+        )
         self.position_loss = PositionLoss(beta, derivative_weight)
         self.anchor_loss, self.angular_loss = AnchorLoss(beta), AngularMatrixLoss()
-        self.latent_loss = LatentLoss()
+        self.latent_loss = LatentLoss(beta=beta)
+
+    @property
+    def config(self) -> dict[str, float | bool]:
+        """The constructor arguments (saved in generator checkpoints)."""
+        return {
+            **self.weights,
+            "beta": self.beta,
+            "derivative_weight": self.derivative_weight,
+            "anchor_distance": self.anchor_distance,
+            "merge_anchors": self.merge_anchors,
+        }
 
     @property
     def needs_vae(self) -> bool:
@@ -214,35 +308,56 @@ class ConstraintLosses(nn.Module):
 
     def forward(
         self,
-        pred_normalized: torch.Tensor,
-        target_normalized: torch.Tensor,
+        pred: torch.Tensor,
+        target: torch.Tensor,
         pred_raw: torch.Tensor,
         target_raw: torch.Tensor,
-        seed_normalized: torch.Tensor,
+        seed_frames: int,
         rest_joints: torch.Tensor,
         representation: MotionRepresentation,
     ) -> Mapping[str, torch.Tensor]:
-        """Frames ``(B, T, 333)`` normalised and raw, seed ``(B, S, 333)``, rest joints ``(B, 55, 3)``."""
-        on = {name for name, weight in self.weights.items() if weight > 0}
+        """Frames ``(B, T, 333)`` in the network's space (``pred``, ``target``: what L_simple
+        compares) and raw, the number of seed frames, rest joints ``(B, 55, 3)``."""
+        weights = self.weights
+        on = {name for name, weight in weights.items() if weight > 0}
         pred_geo = MotionGeometry(pred_raw, rest_joints, representation, self.anchor_distance)
         with torch.no_grad():
             target_geo = MotionGeometry(
                 target_raw, rest_joints, representation, self.anchor_distance
             )
+        merged = self.merge_anchors and "anchor" in on
         terms: dict[str, torch.Tensor] = {}
+        contribution = {}  # weighted values, where a term's is not weight x value
         if "simple" in on:
-            terms["simple"] = self.simple_loss(pred_normalized, target_normalized)
-        if "position" in on:
+            terms["simple"] = self.simple_loss(pred, target)
+        if merged:
+            joints, anchors = self.position_loss.parts(
+                pred_geo, _materialised(target_geo, "anchors")
+            )
+            terms["position"] = PositionLoss.merged(joints, anchors, 1.0, weights["anchor"])
+            contribution["position"] = PositionLoss.merged(
+                joints, anchors, weights["position"], weights["anchor"]
+            )
+            # logged for the curves (the anchors' part alone); already inside the position term
+            terms["anchor"], contribution["anchor"] = anchors, 0.0
+        elif "position" in on:
             terms["position"] = self.position_loss(pred_geo, _materialised(target_geo, "positions"))
-        if "anchor" in on:
+        if "anchor" in on and not self.merge_anchors:
             terms["anchor"] = self.anchor_loss(pred_geo, _materialised(target_geo, "anchors"))
         if "angular" in on:
             terms["angular"] = self.angular_loss(pred_geo, _materialised(target_geo, "angular"))
         if "latent" in on:
             terms["latent"] = self.latent_loss(pred_raw, target_raw)
+        if "geodesic" in on:
+            terms["geodesic"] = self.geodesic_loss(pred_geo, _materialised(target_geo, "rotations"))
         if "seed" in on:
-            terms["seed"] = self.seed_loss(pred_normalized, seed_normalized)
-        total = sum(self.weights[name] * value for name, value in terms.items())
+            terms["seed"] = self.seed_loss(
+                pred_geo, _materialised(target_geo, "rotations"), seed_frames
+            )
+        total = sum(
+            contribution[name] if name in contribution else weights[name] * value
+            for name, value in terms.items()
+        )
         return {"loss": total, **terms}
 
 

@@ -74,9 +74,20 @@ def test_experiments_and_debug_configs_set_what_they_say(tmp_path):
         4,
         "ddp",
     )
-    assert paper.data.speakers == "all" and paper.data.batch_size == 32
-    assert list(compose_config(tmp_path, ["experiment=paper_speaker2"]).data.speakers) == [2]
-    assert paper.pretrain.vae.max_epochs == 100  # experiments override the primary config
+    # the official schedule: batch 128 per GPU, Adam 1e-4 constant, value clipping, fp32, no EMA
+    assert paper.data.speakers == "all" and paper.data.batch_size == 128
+    module = paper.task.module
+    assert (module.optimizer, module.lr, module.warmup_steps, module.ema_decay) == (
+        "adam", 1e-4, 0, 0.0,
+    )  # fmt: skip
+    assert (paper.trainer.precision, paper.trainer.max_epochs) == (32, 1000)
+    assert (paper.trainer.gradient_clip_val, paper.trainer.gradient_clip_algorithm) == (
+        1.0, "value",
+    )  # fmt: skip
+    assert paper.audio._target_.endswith("PretrainedSpeechFeatures")
+    speaker2 = compose_config(tmp_path, ["experiment=paper_speaker2"])
+    assert list(speaker2.data.speakers) == [2] and speaker2.data.batch_size == 128
+    assert paper.pretrain.vae.max_epochs == 200  # experiments override the primary config
     debug = compose_config(Path("/tmp/unused"), ["debug=fast_dev_run"])
     assert debug.trainer.fast_dev_run is True and debug.print_config is False and not debug.logger
     optuna = compose_config(tmp_path, ["hparams_search=optuna"])

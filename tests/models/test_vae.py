@@ -298,3 +298,33 @@ def test_lightning_fit_logs_and_checkpoint_reloads(vae_corpus, tmp_path):
         expected, actual = module.latents(motion), reloaded.latents(motion)
     assert [tuple(t.shape) for t in actual] == [(1, 30, 32), (1, 15, 32)]
     assert all(torch.equal(a, e) for a, e in zip(actual, expected, strict=True))
+
+
+def test_input_is_raw_by_default_and_old_checkpoints_keep_their_normalisation(tmp_path):
+    """The official VAEs read raw global 6D + translation; VAEs saved before the switch existed
+    were trained on normalised frames and reload that way."""
+    batch = structured_windows(2)
+    raw = fitted_module(batch)
+    assert raw.hparams.input_normalization == "none" and raw.hparams.mask_prob == 0.8
+    with torch.no_grad():
+        expected = raw.vae.latent_means(batch["motion"])
+        got = raw.latents(batch["motion"])
+    for a, b in zip(got, expected, strict=True):
+        torch.testing.assert_close(a, b)
+    channel = fitted_module(batch, input_normalization="channel")
+    with torch.no_grad():
+        normalised = channel.vae.latent_means(channel.normalizer.normalize(batch["motion"]))
+        for a, b in zip(channel.latents(batch["motion"]), normalised, strict=True):
+            torch.testing.assert_close(a, b)
+    with pytest.raises(ValueError, match="input_normalization"):
+        fitted_module(batch, input_normalization="global")
+    checkpoint = {
+        "state_dict": channel.state_dict(),
+        "hyper_parameters": {
+            k: v for k, v in channel.hparams.items() if k != "input_normalization"
+        },
+        "pytorch-lightning_version": L.__version__,
+    }
+    torch.save(checkpoint, tmp_path / "old.ckpt")
+    old = MotionVAEModule.load_from_checkpoint(tmp_path / "old.ckpt")
+    assert old.hparams.input_normalization == "channel"

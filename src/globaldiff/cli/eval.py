@@ -89,8 +89,11 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     generator = None
     if cfg.get("ckpt_path"):
         from ..lightning import GlobalDiffModule
+        from ..lightning.generator_module import SAMPLING_KEYS
 
-        generator = GlobalDiffModule.load_from_checkpoint(cfg.ckpt_path, map_location="cpu")
+        generator = GlobalDiffModule.load_for_sampling(
+            cfg.ckpt_path, dict(cfg.get("sampling") or {}), map_location="cpu"
+        )
         representation = generator.representation
     else:
         representation = MotionRepresentation("global")
@@ -118,7 +121,14 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         run = EvaluationRun(
             generator, evaluator, recordings, out_path, mean_speed, settings, seed=cfg.seed,
             steps=cfg.steps, precision=str(cfg.precision),
-            extra={**extra, "ckpt_path": str(cfg.ckpt_path)},
+            extra={
+                **extra, "ckpt_path": str(cfg.ckpt_path), "precision": str(cfg.precision),
+                "sampling": {
+                    **{k: generator.hparams.get(k) for k in SAMPLING_KEYS},
+                    **generator.flow.config,
+                    "use_ema": generator.ema is not None,
+                },
+            },
         )  # fmt: skip
         trainer = instantiate(
             cfg.trainer,

@@ -36,8 +36,9 @@ def generate(cfg: DictConfig) -> dict[str, Any]:
     files = find_audio_files(cfg.speech_path)
     encoder = instantiate(cfg.audio_encoder) if cfg.get("audio_encoder") else None
     generator = SpeechToMotion.from_checkpoint(
-        cfg.ckpt_path, audio_encoder=encoder, steps=cfg.steps, guidance_scale=cfg.guidance_scale,
-        precision=str(cfg.precision), device=cfg.device,
+        cfg.ckpt_path, sampling=dict(cfg.get("sampling") or {}), audio_encoder=encoder,
+        steps=cfg.steps, guidance_scale=cfg.guidance_scale, precision=str(cfg.precision),
+        device=cfg.device,
     )  # fmt: skip
     outputs, skipped = generator.generate_files(
         files, int(cfg.speaker), cfg.out_dir, skip_bad_files=bool(cfg.skip_bad_files),

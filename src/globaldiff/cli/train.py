@@ -229,16 +229,15 @@ def _evaluate_after_training(
             generator, evaluator, data.recordings(split), mean_speed, settings, seed=cfg.seed
         )
         print_results({**results[split], "split": split})
+    from ..losses import ConstraintLosses
+
     ablation = cfg.get("ablation") or {}
     record = {
         "task": cfg.task.name,
         "ablation": ablation.get("name"),
         "ablation_label": ablation.get("label"),
         "representation": cfg.representation.kind,
-        "loss": {
-            k: float(cfg.loss[k])
-            for k in ("simple", "position", "anchor", "angular", "latent", "seed")
-        },
+        "loss": {k: float(cfg.loss[k]) for k in ConstraintLosses.TERMS if k in cfg.loss},
         "seed": int(cfg.seed),
         "overrides": _job_overrides(),
         "run_dir": str(run_dir),

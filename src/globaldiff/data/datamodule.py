@@ -50,7 +50,8 @@ class Beat2DataModule(L.LightningDataModule):
             the corpus' own ``rest_joint_position_by_speaker.npz`` if present, else the neutral body.
         window, stride, seed_frames: window length, hop and seed length in frames.
         eval_stride: hop of validation/test windows (default: ``window``, non-overlapping).
-        mirror_prob: share of training windows mirrored left/right.
+        mirror_prob: share of training windows mirrored left/right (0 for the generator, as in
+            the official code; the VAE and evaluator tasks set 0.5 in ``task.data_overrides``).
         duration_tolerance_s: allowed audio/motion duration mismatch per recording.
         resample_motion: resample recordings whose frame rate is not ``fps`` instead of failing.
         skip_bad_files: skip (and report) recordings that fail their checks instead of failing.
@@ -71,7 +72,7 @@ class Beat2DataModule(L.LightningDataModule):
         stride: int = 20,
         seed_frames: int = 8,
         eval_stride: int | None = None,
-        mirror_prob: float = 0.5,
+        mirror_prob: float = 0.0,
         batch_size: int = 32,
         eval_batch_size: int | None = None,
         num_workers: int = 0,

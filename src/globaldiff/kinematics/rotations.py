@@ -189,10 +189,17 @@ def orthonormalize(matrix: torch.Tensor) -> torch.Tensor:
 def geodesic_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Angle in radians ``(...,)`` of the rotation taking ``a`` to ``b``, both ``(..., 3, 3)``.
 
-    Computed through the quaternion of ``a^T b``, so it stays accurate for tiny angles, where
-    ``acos((trace - 1) / 2)`` is off by ~1e-4 rad in float32.
+    ``atan2(|vee(M - M^T)| / 2, (trace(M) - 1) / 2)`` for ``M = a^T b``: accurate for tiny angles
+    (where ``acos((trace - 1) / 2)`` is off by ~1e-4 rad in float32) and near pi, exactly 0 with a
+    zero gradient at ``a = b``, and cheap enough for a training loss over every joint and frame.
     """
-    return matrix_to_axis_angle(a.transpose(-1, -2) @ b).norm(dim=-1)
+    m = a.transpose(-1, -2) @ b
+    cos = (m.diagonal(dim1=-2, dim2=-1).sum(-1) - 1.0) / 2.0
+    skew = torch.stack(
+        (m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]),
+        dim=-1,
+    )
+    return torch.atan2(skew.norm(dim=-1) / 2.0, cos)
 
 
 def random_rotation_matrix(

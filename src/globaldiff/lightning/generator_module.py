@@ -1,6 +1,12 @@
 """The GlobalDiff LightningModule: flow matching over the two-stream network, the constraint losses,
 the face branch, EMA, classifier-free guidance and streaming generation.
 
+Defaults follow the official GlobalDiff code (docs/official-recipe.md lists every difference and
+its switch): raw motion frames (no normalisation), the speaker id dropped for a whole batch for
+guidance, the face branch's (detached) expressions fed to both streams, and, at generation, the
+re-interpolating sampler with seed blending, a Savitzky-Golay filter on every window and 50/50
+window joins.
+
 It only wires pieces that live elsewhere: the network (:mod:`globaldiff.models.generator`), the face
 branch (:mod:`globaldiff.models.face`), the path and samplers (:mod:`globaldiff.flow`), the losses
 (:mod:`globaldiff.losses`) and the representation switch (:mod:`globaldiff.representation`).
@@ -20,15 +26,54 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..data.windows import MotionBatch
-from ..flow import FlowMatching, overlap_windows, stream_windows
+from ..flow import JOINS, FlowMatching, overlap_windows, savgol_smooth, stream_windows
 from ..kinematics import matrix_to_rot6d, rot6d_to_matrix
 from ..losses import ConstraintLosses
 from ..models.blocks import Normalizer
 from ..models.face import FaceTransformer
-from ..models.generator import TwoStreamFlowNet
+from ..models.generator import CONDITION_PARTS, TwoStreamFlowNet
 from ..representation import MOTION_DIM, ROTATION_DIM, MotionRepresentation
 
-__all__ = ["GlobalDiffModule", "check_vae_given", "orthonormalize_frames"]
+__all__ = [
+    "COND_DROPS",
+    "MOTION_NORMALIZATIONS",
+    "OPTIMIZERS",
+    "SAMPLING_KEYS",
+    "GlobalDiffModule",
+    "check_vae_given",
+    "orthonormalize_frames",
+    "resolve_precision",
+]
+
+MOTION_NORMALIZATIONS = ("none", "channel")
+# How classifier-free guidance drops the condition in training (what it drops is the network's
+# ``droppable``): for a whole batch at once (the official code) or per sample.
+COND_DROPS = ("batch", "sample")
+OPTIMIZERS = {"adamw": torch.optim.AdamW, "adam": torch.optim.Adam}
+PRECISIONS = ("32", "bf16", "auto")
+# Settings that change generation but not the weights (GlobalDiffModule.load_for_sampling).
+# (steps and guidance_scale are arguments of every generate call.)
+SAMPLING_KEYS = ("smoothing_window", "smoothing_polyorder", "join")
+FLOW_SAMPLING_KEYS = ("solver", "seed_blend")
+# use_ema=false samples with the trained weights instead of their moving average.
+WEIGHT_SAMPLING_KEYS = ("use_ema",)
+
+
+def resolve_precision(precision: str, device: torch.device | str = "cpu") -> str:
+    """``"32"`` or ``"bf16"``; ``"auto"`` is bf16 where the device has bfloat16 matrix units
+    (CPUs with AVX512-BF16 or AMX, as oneDNN reports them; CUDA cards that support bf16), else 32."""
+    if precision in ("32", "32-true", "fp32"):
+        return "32"
+    if precision in ("bf16", "bf16-true"):
+        return "bf16"
+    if precision != "auto":
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    if torch.device(device).type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "32"
+    has_units = torch.backends.cpu.get_cpu_capability() in ("AVX512", "AMX") and bool(
+        torch.ops.mkldnn._is_mkldnn_bf16_supported()
+    )
+    return "bf16" if has_units else "32"
 
 
 def check_vae_given(latent_weight: float, vae_ckpt_path: str | None) -> None:
@@ -39,6 +84,11 @@ def check_vae_given(latent_weight: float, vae_ckpt_path: str | None) -> None:
             "with `globaldiff-train task=vae`, then pass vae_ckpt_path=<run>/checkpoints/last.ckpt, "
             "or switch the term off with loss.latent=0"
         )
+
+
+def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
 
 
 def orthonormalize_frames(frames: torch.Tensor) -> torch.Tensor:
@@ -58,10 +108,20 @@ class GlobalDiffModule(L.LightningModule):
         representation: ``"global"`` (the paper) or ``"local"`` (the ablation).
         vae_ckpt_path: a pretrained :class:`MotionVAEModule` checkpoint for ``L_m``; required when
             the latent loss is on.
-        cond_drop_prob: share of training samples whose condition is dropped (for guidance).
+        cond_drop_prob: probability of dropping the condition in training (for guidance).
+        cond_drop: ``"batch"`` (the official code: one draw drops the condition of the whole
+            batch) or ``"sample"`` (one draw per sample). What is dropped is the network's
+            ``droppable`` (the speaker id alone by default).
         guidance_scale: classifier-free guidance at sampling, ``x1 = c + s (c - u)``; 0 = off.
         ema_decay: decay of the weight average used for sampling (0 = no EMA).
         face_weight: weight of the face MSE in the total loss.
+        motion_normalization: ``"none"`` (the official code: the network sees raw 6D and metres)
+            or ``"channel"`` (per-channel standardisation with training-split statistics).
+        optimizer: ``"adamw"`` or ``"adam"``; ``warmup_steps=0`` keeps the learning rate constant.
+        smoothing_window / smoothing_polyorder: the Savitzky-Golay filter run on every generated
+            window (from frame ``seed_frames - window // 2`` on), followed by re-orthonormalising
+            its rotations, before the next seed is taken; window 0 switches both off.
+        join: how consecutive windows meet, ``"average"`` (50/50, official) or ``"crossfade"``.
         audio_config: the instantiable config of the audio encoder the model was trained with
             (``conf/audio``), saved so that generation from a speech file computes the same features.
 
@@ -81,11 +141,17 @@ class GlobalDiffModule(L.LightningModule):
         lr: float = 2e-4,
         weight_decay: float = 0.0,
         warmup_steps: int = 100,
+        optimizer: str = "adamw",
         cond_drop_prob: float = 0.1,
+        cond_drop: str = "batch",
         guidance_scale: float = 0.0,
         ema_decay: float = 0.999,
         face_weight: float = 1.0,
         seed_frames: int = 8,
+        motion_normalization: str = "none",
+        smoothing_window: int = 7,
+        smoothing_polyorder: int = 2,
+        join: str = "average",
         network_config: dict[str, Any] | None = None,
         face_config: dict[str, Any] | None = None,
         loss_weights: dict[str, Any] | None = None,
@@ -93,37 +159,52 @@ class GlobalDiffModule(L.LightningModule):
         audio_config: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
+        if network is None and "expression_dim" not in (network_config or {}):
+            # A checkpoint from before the official recipe: its weights were trained on normalised
+            # frames, without expressions, with all conditions dropped and the old loss terms.
+            motion_normalization, cond_drop = "channel", "sample"
+            network_config = {**network_config, "expression_dim": 0, "droppable": CONDITION_PARTS}
+            loss_weights = {"geodesic": 0.0, "merge_anchors": False, **(loss_weights or {})}
         # Rebuild from plain configs when loaded from a checkpoint (the modules are not pickled).
         network = network if network is not None else TwoStreamFlowNet(**network_config)
         if face is None and face_config is not None:
             face = FaceTransformer(**face_config)
         losses = losses if losses is not None else ConstraintLosses(**(loss_weights or {}))
         flow = flow if flow is not None else FlowMatching(**(flow_config or {}))
+        _check_choice("motion_normalization", motion_normalization, MOTION_NORMALIZATIONS)
+        _check_choice("cond_drop", cond_drop, COND_DROPS)
+        _check_choice("optimizer", optimizer, tuple(OPTIMIZERS))
+        _check_choice("join", join, JOINS)
+        wanted = network.config.get("expression_dim", 0)
+        if wanted and (face is None or face.config["expression_dim"] != wanted):
+            raise ValueError(
+                f"the network takes {wanted} face expression channels per frame "
+                "(model.generator.expression_dim), which the face branch predicts: give it a face "
+                f"branch with expression_dim={wanted} (model.face), or set "
+                "model.generator.expression_dim=0"
+            )
         self.save_hyperparameters(
             {
                 "network_config": network.config,
                 "face_config": face.config if face is not None else None,
-                "loss_weights": {
-                    **losses.weights,
-                    "beta": losses.position_loss.beta,
-                    "derivative_weight": losses.position_loss.derivative_weight,
-                    "anchor_distance": losses.anchor_distance,
-                },
-                "flow_config": {
-                    "sigma_min": flow.sigma_min,
-                    "steps": flow.steps,
-                    "solver": flow.solver,
-                },
+                "loss_weights": losses.config,
+                "flow_config": flow.config,
                 "representation": representation,
                 "vae_ckpt_path": vae_ckpt_path,
                 "lr": lr,
                 "weight_decay": weight_decay,
                 "warmup_steps": warmup_steps,
+                "optimizer": optimizer,
                 "cond_drop_prob": cond_drop_prob,
+                "cond_drop": cond_drop,
                 "guidance_scale": guidance_scale,
                 "ema_decay": ema_decay,
                 "face_weight": face_weight,
                 "seed_frames": seed_frames,
+                "motion_normalization": motion_normalization,
+                "smoothing_window": smoothing_window,
+                "smoothing_polyorder": smoothing_polyorder,
+                "join": join,
                 "audio_config": audio_config,
             }
         )
@@ -138,6 +219,48 @@ class GlobalDiffModule(L.LightningModule):
             self.ema = copy.deepcopy(network).requires_grad_(False)
         self.vae = None
         check_vae_given(losses.weights["latent"], vae_ckpt_path)
+
+    @classmethod
+    def load_for_sampling(
+        cls, path: str | Path, sampling: dict[str, Any] | None = None, **kwargs: Any
+    ) -> GlobalDiffModule:
+        """Load a checkpoint, optionally with other sampling settings than it was saved with.
+
+        ``sampling`` keys: ``SAMPLING_KEYS`` (module settings) and ``FLOW_SAMPLING_KEYS`` (the
+        flow's ``solver`` and ``seed_blend``), e.g. ``{"smoothing_window": 0}`` to generate
+        without the filter, and ``use_ema`` (``False``: sample with the trained weights rather than
+        their moving average); ``None`` values keep the checkpoint's. They change generation only,
+        never the weights.
+        """
+        sampling = {k: v for k, v in (sampling or {}).items() if v is not None}
+        known = SAMPLING_KEYS + FLOW_SAMPLING_KEYS + WEIGHT_SAMPLING_KEYS
+        unknown = set(sampling) - set(known)
+        if unknown:
+            raise ValueError(
+                f"unknown sampling settings {sorted(unknown)}: choose among {sorted(known)}"
+            )
+        use_ema = sampling.pop("use_ema", True)
+        flow = {k: sampling.pop(k) for k in FLOW_SAMPLING_KEYS if k in sampling}
+        if flow:
+            saved = torch.load(path, map_location="cpu", weights_only=False)
+            saved_flow = dict(saved.get("hyper_parameters", {}).get("flow_config") or {})
+            kwargs["flow_config"] = {**saved_flow, **flow}
+        module = cls.load_from_checkpoint(path, **sampling, **kwargs)
+        if not use_ema:
+            module.ema = None
+        return module
+
+    # ------------------------------------------------------------------ spaces
+    def to_model_space(self, motion_raw: torch.Tensor) -> torch.Tensor:
+        """Raw frames -> what the network reads and predicts (raw, or per-channel normalised)."""
+        if self.hparams.motion_normalization == "channel":
+            return self.motion_norm.normalize(motion_raw)
+        return motion_raw
+
+    def from_model_space(self, motion: torch.Tensor) -> torch.Tensor:
+        if self.hparams.motion_normalization == "channel":
+            return self.motion_norm.denormalize(motion)
+        return motion
 
     # ------------------------------------------------------------------ setup
     def _attach_vae(self, path: str) -> None:
@@ -191,6 +314,16 @@ class GlobalDiffModule(L.LightningModule):
             int(k): np.asarray(v, dtype=np.float32)
             for k, v in checkpoint.get("speaker_rest_joints", {}).items()
         }
+        # A checkpoint from before the official sampler samples as it was evaluated then (no
+        # filter, cross-faded joins, no seed blending), unless load_from_checkpoint is given
+        # these settings (Lightning merges them into the saved hyperparameters).
+        saved = checkpoint.get("hyper_parameters", {})
+        if "smoothing_window" not in saved:
+            self.hparams.smoothing_window = 0
+        if "join" not in saved:
+            self.hparams.join = "crossfade"
+        if "seed_blend" not in (saved.get("flow_config") or {}):
+            self.flow.seed_blend = self.hparams.flow_config["seed_blend"] = 0.0
 
     def on_fit_start(self) -> None:
         if self.vae is not None:
@@ -204,8 +337,9 @@ class GlobalDiffModule(L.LightningModule):
         draws them from a generator seeded by the batch, so validation losses are comparable
         across epochs and runs.
         """
-        motion = self.motion_norm.normalize(batch["motion"])
-        seed = motion[:, : self.hparams.seed_frames]
+        motion = self.to_model_space(batch["motion"])
+        frames = self.hparams.seed_frames
+        seed = motion[:, :frames]
         audio = self.audio_norm.normalize(batch["audio"])
         batch_size = motion.shape[0]
         generator = (
@@ -218,21 +352,28 @@ class GlobalDiffModule(L.LightningModule):
         x_t = self.flow.interpolate(x0, motion, t)
         drop = None
         if train and self.hparams.cond_drop_prob > 0:
-            drop = torch.rand(batch_size, device=motion.device) < self.hparams.cond_drop_prob
-        pred = self.network(x_t, t, audio, batch["speaker"], seed, drop)
+            if self.hparams.cond_drop == "batch":
+                dropped = bool(torch.rand(()) < self.hparams.cond_drop_prob)
+                drop = torch.full((batch_size,), dropped, device=motion.device)
+            else:
+                drop = torch.rand(batch_size, device=motion.device) < self.hparams.cond_drop_prob
+        face_pred = None
+        if self.face is not None and (self.hparams.face_weight > 0 or self.network.expression_dim):
+            face_pred = self.face(audio, batch["speaker"])
+        expressions = face_pred.detach() if self.network.expression_dim else None
+        pred = self.network(x_t, t, audio, batch["speaker"], seed, drop, expressions)
         terms = dict(
             self.losses(
-                pred_normalized=pred,
-                target_normalized=motion,
-                pred_raw=self.motion_norm.denormalize(pred),
+                pred=pred,
+                target=motion,
+                pred_raw=self.from_model_space(pred),
                 target_raw=batch["motion"],
-                seed_normalized=seed,
+                seed_frames=frames,
                 rest_joints=batch["rest_joints"],
                 representation=self.representation,
             )
         )
-        if self.face is not None and self.hparams.face_weight > 0:
-            face_pred = self.face(audio, batch["speaker"])
+        if face_pred is not None and self.hparams.face_weight > 0:
             terms["face"] = F.mse_loss(
                 face_pred, self.expression_norm.normalize(batch["expressions"])
             )
@@ -270,10 +411,10 @@ class GlobalDiffModule(L.LightningModule):
 
     def configure_optimizers(self):
         params = [p for p in self.parameters() if p.requires_grad]
-        optimizer = torch.optim.AdamW(
+        optimizer = OPTIMIZERS[self.hparams.get("optimizer", "adamw")](
             params, lr=self.hparams.lr, weight_decay=self.hparams.weight_decay
         )
-        warmup = max(1, int(self.hparams.warmup_steps))
+        warmup = max(1, int(self.hparams.warmup_steps))  # 0 or 1: a constant learning rate
         scheduler = torch.optim.lr_scheduler.LambdaLR(
             optimizer, lambda step: min(1.0, (step + 1) / warmup)
         )
@@ -288,13 +429,12 @@ class GlobalDiffModule(L.LightningModule):
 
         bfloat16 roughly halves CPU sampling time on processors with bf16 matrix units (AMX,
         AVX512-BF16) at about 1% relative error per network evaluation; the ODE itself is always
-        integrated in float32.
+        integrated in float32. ``"auto"``: see :func:`resolve_precision`.
         """
         net = self.ema if self.ema is not None else self.network
-        if precision in ("32", "32-true", "fp32"):
+        precision = resolve_precision(precision, self.device)
+        if precision == "32":
             return net
-        if precision not in ("bf16", "bf16-true"):
-            raise ValueError(f"precision must be '32' or 'bf16', got {precision!r}")
         cached = self.__dict__.get("_bf16_network")
         if cached is None or cached[0] != self.global_step or cached[1] is not net:
             copy_ = copy.deepcopy(net).to(torch.bfloat16).eval()
@@ -312,35 +452,54 @@ class GlobalDiffModule(L.LightningModule):
         solver: str | None = None,
         guidance_scale: float | None = None,
         precision: str = "32",
+        expressions: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """One window in normalised space: ``audio (B, W, F)`` normalised, ``seed (B, S, 333)``
-        normalised -> ``(B, W, 333)``. The condition is encoded once for all solver steps, and the
+        """One window in the network's space: ``audio (B, W, F)`` normalised, ``seed (B, S, 333)``
+        and, for a network that takes them, ``expressions (B, W, 100)`` (the face branch's output)
+        -> ``(B, W, 333)``. The condition is encoded once for all solver steps, and the
         conditional and unconditional passes of guidance share one batch."""
         net = self.sampling_network(precision)
         dtype = next(net.parameters()).dtype
         scale = self.hparams.guidance_scale if guidance_scale is None else guidance_scale
         batch = audio.shape[0]
         audio, seed = audio.to(dtype), seed.to(dtype)
+        if expressions is not None:
+            expressions = expressions.to(dtype)
         if scale:
             drop = torch.cat(
                 (torch.zeros(batch, dtype=torch.bool), torch.ones(batch, dtype=torch.bool))
             ).to(audio.device)
             condition = net.condition(
-                audio.repeat(2, 1, 1), speaker.repeat(2), seed.repeat(2, 1, 1), drop
-            )
+                audio.repeat(2, 1, 1), speaker.repeat(2), seed.repeat(2, 1, 1), drop,
+                None if expressions is None else expressions.repeat(2, 1, 1),
+            )  # fmt: skip
 
             def denoise(x_t, t):
                 both = net.denoise(x_t.to(dtype).repeat(2, 1, 1), t.repeat(2), condition).float()
                 cond, uncond = both.chunk(2)
                 return cond + scale * (cond - uncond)
         else:
-            condition = net.condition(audio, speaker, seed)
+            condition = net.condition(audio, speaker, seed, expressions=expressions)
 
             def denoise(x_t, t):
                 return net.denoise(x_t.to(dtype), t, condition).float()
 
         shape = (batch, audio.shape[1], MOTION_DIM)
-        return self.flow.sample(denoise, shape, audio.device, generator, steps, solver)
+        return self.flow.sample(
+            denoise, shape, audio.device, generator, steps, solver, seed=seed.float()
+        )
+
+    def postprocess_window(self, window: torch.Tensor) -> torch.Tensor:
+        """A generated window ``(B, W, 333)`` in the network's space, smoothed and with its
+        rotations re-orthonormalised, as the official code does before taking the next seed.
+
+        The Savitzky-Golay filter is linear with coefficients summing to 1, so filtering in the
+        normalised space equals filtering raw frames; re-orthonormalisation needs raw 6D.
+        """
+        size = int(self.hparams.smoothing_window)
+        start = max(0, self.hparams.seed_frames - size // 2)
+        window = savgol_smooth(window, size, int(self.hparams.smoothing_polyorder), start)
+        return self.to_model_space(orthonormalize_frames(self.from_model_space(window)))
 
     @torch.no_grad()
     def generate(
@@ -359,30 +518,41 @@ class GlobalDiffModule(L.LightningModule):
         """Stream any length: raw ``audio (B, T, F)`` features, ``speaker (B,)``, raw
         ``seed_motion (B, S, 333)`` (default: the training mean pose) -> ``motion (B, T, 333)`` raw
         frames with re-orthonormalised rotations, the same as BEAT2 ``poses (B, T, 165)`` (local
-        axis-angle) and ``trans (B, T, 3)``, and ``expressions (B, T, 100)``. Deterministic for ``seed``.
-        ``precision="bf16"`` samples with a bfloat16 copy of the network (see :meth:`sampling_network`)."""
+        axis-angle) and ``trans (B, T, 3)``, and ``expressions (B, T, 100)``. Deterministic for
+        ``seed``. ``precision="bf16"`` samples with a bfloat16 copy of the network (see
+        :meth:`sampling_network`); ``"auto"`` picks it where the hardware has bf16 units."""
         was_training = self.training
         self.eval()
         frames = self.hparams.seed_frames
         audio_n = self.audio_norm.normalize(audio)
         if seed_motion is None:
-            seed_n = torch.zeros(audio.shape[0], frames, MOTION_DIM, device=audio.device)
-        else:
-            seed_n = self.motion_norm.normalize(seed_motion)
+            seed_motion = self.motion_norm.mean.expand(audio.shape[0], frames, MOTION_DIM)
+        seed_m = self.to_model_space(seed_motion)
         generator = torch.Generator(device=audio.device).manual_seed(seed)
-
-        def window_fn(audio_window, seed_window):
-            return self.sample_window(
-                audio_window, speaker, seed_window, generator, steps, solver, guidance_scale,
-                precision,
-            )  # fmt: skip
-
-        motion_n = stream_windows(window_fn, audio_n, seed_n, window, frames, progress)
-        motion = orthonormalize_frames(self.motion_norm.denormalize(motion_n))
-        poses, translation = self.representation.to_axis_angle(motion)
-        out = {"motion": motion, "poses": poses, "trans": translation}
+        face = None
         if self.face is not None:
             face = overlap_windows(lambda a: self.face(a, speaker), audio_n, window, frames)
+        takes_expressions = bool(self.network.expression_dim)
+        inputs = torch.cat((audio_n, face), dim=-1) if takes_expressions else audio_n
+        audio_dim = audio_n.shape[-1]
+
+        def window_fn(input_window, seed_window):
+            return self.sample_window(
+                input_window[..., :audio_dim], speaker, seed_window, generator, steps, solver,
+                guidance_scale, precision,
+                input_window[..., audio_dim:] if takes_expressions else None,
+            )  # fmt: skip
+
+        motion_m = stream_windows(
+            window_fn, inputs, seed_m, window, frames, progress,
+            join=self.hparams.join,
+            # without the filter, windows are kept as sampled (the project's former behaviour)
+            postprocess=self.postprocess_window if self.hparams.smoothing_window else None,
+        )  # fmt: skip
+        motion = orthonormalize_frames(self.from_model_space(motion_m))
+        poses, translation = self.representation.to_axis_angle(motion)
+        out = {"motion": motion, "poses": poses, "trans": translation}
+        if face is not None:
             out["expressions"] = self.expression_norm.denormalize(face)
         self.train(was_training)
         return out

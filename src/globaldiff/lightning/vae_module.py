@@ -1,11 +1,12 @@
 """Pretraining of the multi-scale motion VAE, and the frozen encoder the generator's ``L_m`` uses.
 
-Training (one step, ``x = normalise(motion)`` of a :class:`~globaldiff.data.windows.MotionBatch`)::
+Training (one step, ``x`` the raw motion of a :class:`~globaldiff.data.windows.MotionBatch`, as the
+official VAEs read it, or ``normalise(motion)`` with ``input_normalization="channel"``)::
 
     x_in  = x with each frame replaced by the learned mask token with probability ``mask_prob``
     out   = vae(x_in, sample=True)
-    loss  = recon_weight    * smooth_l1(out.recon, x)                       (normalised space)
-          + velocity_weight * smooth_l1(diff_t out.recon, diff_t x)         (normalised space)
+    loss  = recon_weight    * smooth_l1(out.recon, x)                       (input space)
+          + velocity_weight * smooth_l1(diff_t out.recon, diff_t x)         (the same space)
           + position_weight * l1(positions(denorm(out.recon)), positions(motion))   (metres)
           + kl_weight * min(1, global_step / kl_warmup_steps) * mean KL over both scales
 
@@ -62,7 +63,10 @@ class MotionVAEModule(L.LightningModule):
         representation: ``"global"`` or ``"local"``; must match the data's.
         lr, weight_decay: AdamW settings.
         kl_weight: final weight of the KL term; reached linearly over ``kl_warmup_steps``.
-        mask_prob: per-frame probability of replacing an input frame by the mask token (training).
+        mask_prob: per-frame probability of replacing an input frame by the mask token (training;
+            0.8 in the official code).
+        input_normalization: ``"none"`` (raw frames, the official code) or ``"channel"``
+            (per-channel standardisation with the training split's statistics).
         recon_weight, velocity_weight, position_weight: weights of the other terms.
         vae_config: constructor arguments of the network (``MultiScaleMotionVAE.config``); stored in
             the hyperparameters whatever was passed, so checkpoints rebuild the same network.
@@ -76,7 +80,8 @@ class MotionVAEModule(L.LightningModule):
         weight_decay: float = 0.0,
         kl_weight: float = 1e-4,
         kl_warmup_steps: int = 1000,
-        mask_prob: float = 0.15,
+        mask_prob: float = 0.8,
+        input_normalization: str = "none",
         recon_weight: float = 1.0,
         velocity_weight: float = 1.0,
         position_weight: float = 1.0,
@@ -85,6 +90,10 @@ class MotionVAEModule(L.LightningModule):
         super().__init__()
         if not 0.0 <= mask_prob < 1.0:
             raise ValueError(f"mask_prob must be in [0, 1), got {mask_prob}")
+        if input_normalization not in ("none", "channel"):
+            raise ValueError(
+                f"input_normalization must be 'none' or 'channel', got {input_normalization!r}"
+            )
         if vae is None:
             vae = MultiScaleMotionVAE(**dict(vae_config or {}))
         elif vae_config is not None and dict(vae_config) != vae.config:
@@ -122,6 +131,21 @@ class MotionVAEModule(L.LightningModule):
             )
         self.normalizer.set_stats(stats["motion_mean"], stats["motion_std"])
 
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        # VAEs saved before input_normalization existed were trained on normalised frames.
+        if "input_normalization" not in checkpoint.get("hyper_parameters", {}):
+            self.hparams.input_normalization = "channel"
+
+    def _to_input(self, motion_raw: torch.Tensor) -> torch.Tensor:
+        if self.hparams.input_normalization == "channel":
+            return self.normalizer.normalize(motion_raw)
+        return motion_raw
+
+    def _from_input(self, x: torch.Tensor) -> torch.Tensor:
+        if self.hparams.input_normalization == "channel":
+            return self.normalizer.denormalize(x)
+        return x
+
     # ------------------------------------------------------------------ freezing
     def frozen(self) -> MotionVAEModule:
         """Eval mode for good and no parameter gradients; returns ``self`` (for chaining).
@@ -152,12 +176,12 @@ class MotionVAEModule(L.LightningModule):
         Normalises with the module's own statistics. Differentiable with respect to
         ``motion_raw``; works under ``torch.no_grad()`` too.
         """
-        return self.vae.latent_means(self.normalizer.normalize(motion_raw))
+        return self.vae.latent_means(self._to_input(motion_raw))
 
     def reconstruct(self, motion_raw: torch.Tensor) -> torch.Tensor:
         """Deterministic reconstruction (latent means) of raw motion ``(B, T, 333)``, raw units."""
-        out = self.vae(self.normalizer.normalize(motion_raw), sample=False)
-        return self.normalizer.denormalize(out["recon"])
+        out = self.vae(self._to_input(motion_raw), sample=False)
+        return self._from_input(out["recon"])
 
     # ------------------------------------------------------------------ losses
     def current_kl_weight(self) -> float:
@@ -180,7 +204,7 @@ class MotionVAEModule(L.LightningModule):
         """
         hp = self.hparams
         motion = batch["motion"]  # (B, T, D) raw
-        x = self.normalizer.normalize(motion)
+        x = self._to_input(motion)
         frame_mask = None
         if train:
             frame_mask = torch.rand(x.shape[:2], device=x.device) < float(hp.mask_prob)
@@ -192,7 +216,7 @@ class MotionVAEModule(L.LightningModule):
         rest = batch["rest_joints"]
         with torch.no_grad():
             target_positions = self._positions(motion, rest)
-        positions = self._positions(self.normalizer.denormalize(recon), rest)
+        positions = self._positions(self._from_input(recon), rest)
         loss_position = F.l1_loss(positions, target_positions)
         loss_kl = torch.stack(
             [self.vae.kl_divergence(m, lv) for m, lv in zip(out["mu"], out["logvar"], strict=True)]

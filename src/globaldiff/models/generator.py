@@ -2,10 +2,13 @@
 
 One stream predicts the hands (joints 25-54, 180 values per frame), the other the body (joints
 0-24 and the root translation, 153 values). Both read the whole noisy frame, so each knows what the
-other part is doing. The audio features are projected in frame by frame, and positional encodings
-are added. The flow time and the speaker embedding make the conditioning vector that modulates
-every block's norms. Each block cross-attends to the 8 seed frames. For classifier-free guidance,
-dropped samples swap the audio, speaker and seed for learned null embeddings.
+other part is doing. With ``expression_dim > 0`` the predicted face expressions of each frame are
+concatenated to the noisy frame at both streams' input, as the paper (and the official code) do.
+The audio features are projected in frame by frame, and positional encodings are added. The flow
+time and the speaker embedding make the conditioning vector that modulates every block's norms.
+Each block cross-attends to the 8 seed frames. For classifier-free guidance, dropped samples swap
+the network's ``droppable`` parts of the condition (the speaker alone in the official recipe; or
+audio, speaker and seed) for learned null embeddings; only those parts have one.
 
 Paper size (6 blocks per stream, width 384, 8 heads) has about 43M parameters.
 """
@@ -20,7 +23,10 @@ from torch import nn
 from ..representation import MOTION_DIM
 from .blocks import AdaLNBlock, sinusoidal_encoding
 
-__all__ = ["GeneratorCondition", "TwoStreamFlowNet", "body_hand_split"]
+__all__ = ["CONDITION_PARTS", "GeneratorCondition", "TwoStreamFlowNet", "body_hand_split"]
+
+# The parts of the condition that classifier-free guidance can drop.
+CONDITION_PARTS = ("audio", "speaker", "seed")
 
 _HAND_SLICE = slice(25 * 6, 55 * 6)  # 150:330
 
@@ -44,12 +50,15 @@ class GeneratorCondition:
     audio: torch.Tensor  # (B, T, D) projected audio + positional encoding
     speaker: torch.Tensor  # (B, D)
     memory: torch.Tensor  # (B, S, D) encoded seed frames
+    expressions: torch.Tensor | None = None  # (B, T, E) face expressions fed to the streams
 
 
 class _Stream(nn.Module):
-    def __init__(self, out_dim: int, width: int, depth: int, heads: int, dropout: float) -> None:
+    def __init__(
+        self, out_dim: int, width: int, depth: int, heads: int, dropout: float, in_dim: int
+    ) -> None:
         super().__init__()
-        self.input = nn.Linear(MOTION_DIM, width)
+        self.input = nn.Linear(in_dim, width)
         self.blocks = nn.ModuleList(AdaLNBlock(width, heads, dropout=dropout) for _ in range(depth))
         self.final_norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
         self.final_modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 2 * width))
@@ -74,6 +83,10 @@ class TwoStreamFlowNet(nn.Module):
         audio_dim: audio feature channels ``F``.
         num_speakers: size of the speaker table (BEAT2 ids go up to 30: 31 rows, id 0 unused).
         width, depth, heads: per stream.
+        expression_dim: face expression channels concatenated to the streams' input (100, the
+            paper's; 0: none, the streams see motion alone).
+        droppable: the parts of the condition that guidance drops (``CONDITION_PARTS``); the
+            official code drops the speaker id alone.
     """
 
     def __init__(
@@ -85,8 +98,16 @@ class TwoStreamFlowNet(nn.Module):
         heads: int = 8,
         dropout: float = 0.0,
         max_frames: int = 512,
+        expression_dim: int = 100,
+        droppable: tuple[str, ...] | list[str] = ("speaker",),
     ) -> None:
         super().__init__()
+        droppable = tuple(droppable)
+        unknown = set(droppable) - set(CONDITION_PARTS)
+        if unknown or not droppable:
+            raise ValueError(
+                f"droppable must be a non-empty subset of {CONDITION_PARTS}, got {droppable}"
+            )
         self.config = {
             "audio_dim": audio_dim,
             "num_speakers": num_speakers,
@@ -95,7 +116,10 @@ class TwoStreamFlowNet(nn.Module):
             "heads": heads,
             "dropout": dropout,
             "max_frames": max_frames,
+            "expression_dim": expression_dim,
+            "droppable": list(droppable),
         }
+        self.expression_dim, self.droppable = expression_dim, droppable
         self.width, self.max_frames = width, max_frames
         self.audio_proj = nn.Sequential(
             nn.Linear(audio_dim, width), nn.GELU(approximate="tanh"), nn.Linear(width, width)
@@ -103,15 +127,25 @@ class TwoStreamFlowNet(nn.Module):
         self.seed_proj = nn.Linear(MOTION_DIM, width)
         self.speaker_embedding = nn.Embedding(num_speakers, width)
         self.time_mlp = nn.Sequential(nn.Linear(width, width), nn.SiLU(), nn.Linear(width, width))
-        # Learned stand-ins for a dropped condition (classifier-free guidance).
-        self.null_audio = nn.Parameter(torch.zeros(width))
-        self.null_speaker = nn.Parameter(torch.zeros(width))
-        self.null_seed = nn.Parameter(torch.zeros(width))
+        # Learned stand-ins for a dropped condition (classifier-free guidance), only for the parts
+        # that are dropped: a parameter that never gets a gradient would stall DDP.
+        self.nulls = nn.ParameterDict(
+            {part: nn.Parameter(torch.zeros(width)) for part in droppable}
+        )
         self.register_buffer(
             "positions", sinusoidal_encoding(torch.arange(max_frames), width), persistent=False
         )
-        self.body = _Stream(MOTION_DIM - 180, width, depth, heads, dropout)
-        self.hands = _Stream(180, width, depth, heads, dropout)
+        in_dim = MOTION_DIM + expression_dim
+        self.body = _Stream(MOTION_DIM - 180, width, depth, heads, dropout, in_dim)
+        self.hands = _Stream(180, width, depth, heads, dropout, in_dim)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs) -> None:
+        # Weights saved before the null embeddings moved into ``nulls`` name them null_<part>.
+        for part in CONDITION_PARTS:
+            old = f"{prefix}null_{part}"
+            if old in state_dict:
+                state_dict[f"{prefix}nulls.{part}"] = state_dict.pop(old)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def condition(
         self,
@@ -119,23 +153,39 @@ class TwoStreamFlowNet(nn.Module):
         speaker: torch.Tensor,
         seed: torch.Tensor,
         drop: torch.Tensor | None = None,
+        expressions: torch.Tensor | None = None,
     ) -> GeneratorCondition:
-        """Encode ``audio (B, T, F)``, ``speaker (B,)`` and ``seed (B, S, 333)``; ``drop (B,)`` bool
-        marks samples whose condition is replaced by the null embeddings."""
+        """Encode ``audio (B, T, F)``, ``speaker (B,)``, ``seed (B, S, 333)`` and, when the network
+        takes them, ``expressions (B, T, E)``; ``drop (B,)`` bool marks samples whose
+        ``droppable`` parts are replaced by the null embeddings."""
         frames = audio.shape[1]
         if frames > self.max_frames:
             raise ValueError(f"windows of {frames} frames exceed max_frames={self.max_frames}")
+        if self.expression_dim and (
+            expressions is None or expressions.shape[-1] != self.expression_dim
+        ):
+            raise ValueError(
+                f"this network takes {self.expression_dim} expression channels per frame, got "
+                f"{None if expressions is None else tuple(expressions.shape)}"
+            )
         audio_h = self.audio_proj(audio)
         speaker_h = self.speaker_embedding(speaker)
         positions = self.positions.to(audio_h.dtype)  # the network may run in bfloat16
         memory = self.seed_proj(seed) + positions[: seed.shape[1]]
         if drop is not None:
             keep = (~drop).to(audio_h.dtype)
-            audio_h = keep[:, None, None] * audio_h + (1 - keep)[:, None, None] * self.null_audio
-            speaker_h = keep[:, None] * speaker_h + (1 - keep)[:, None] * self.null_speaker
-            memory = keep[:, None, None] * memory + (1 - keep)[:, None, None] * self.null_seed
+            nulls = self.nulls
+            if "audio" in nulls:
+                audio_h = keep[:, None, None] * audio_h + (1 - keep)[:, None, None] * nulls["audio"]
+            if "speaker" in nulls:
+                speaker_h = keep[:, None] * speaker_h + (1 - keep)[:, None] * nulls["speaker"]
+            if "seed" in nulls:
+                memory = keep[:, None, None] * memory + (1 - keep)[:, None, None] * nulls["seed"]
         return GeneratorCondition(
-            audio=audio_h + self.positions[:frames], speaker=speaker_h, memory=memory
+            audio=audio_h + positions[:frames],
+            speaker=speaker_h,
+            memory=memory,
+            expressions=expressions.to(audio_h.dtype) if self.expression_dim else None,
         )
 
     def denoise(
@@ -144,8 +194,11 @@ class TwoStreamFlowNet(nn.Module):
         """``x_t (B, T, 333)``, ``t (B,)`` -> ``x1_hat (B, T, 333)``."""
         time_code = sinusoidal_encoding(t * 1000.0, self.width).to(x_t.dtype)
         cond = self.time_mlp(time_code) + condition.speaker
-        body = self.body(x_t, condition.audio, cond, condition.memory)
-        hands = self.hands(x_t, condition.audio, cond, condition.memory)
+        inputs = x_t
+        if condition.expressions is not None:
+            inputs = torch.cat((x_t, condition.expressions), dim=-1)
+        body = self.body(inputs, condition.audio, cond, condition.memory)
+        hands = self.hands(inputs, condition.audio, cond, condition.memory)
         return body_hand_merge(body, hands)
 
     def forward(
@@ -156,5 +209,6 @@ class TwoStreamFlowNet(nn.Module):
         speaker: torch.Tensor,
         seed: torch.Tensor,
         drop: torch.Tensor | None = None,
+        expressions: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        return self.denoise(x_t, t, self.condition(audio, speaker, seed, drop))
+        return self.denoise(x_t, t, self.condition(audio, speaker, seed, drop, expressions))
