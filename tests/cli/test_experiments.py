@@ -147,3 +147,47 @@ def test_optuna_sweep_runs_trials_on_the_returned_metric(tmp_path):
     assert "Best value:" in done.stdout + done.stderr
     best = (sweep / "optimization_results.yaml").read_text()
     assert "best_params" in best and "best_value" in best
+
+
+# max_steps off the validation grid: the steps after the last validation must reach last.ckpt.
+OFF_GRID = ["trainer.max_steps=13", "trainer.max_epochs=-1", "trainer.val_check_interval=10"]
+
+
+def test_last_checkpoint_is_the_final_state(tmp_path):
+    cfg = compose_config(tmp_path, ["task=vae", *FAST, *OFF_GRID])
+    result = train(cfg)
+    assert torch.load(result["last_ckpt"], weights_only=False)["global_step"] == 13
+    # and every N steps in between, before any validation
+    cfg = compose_config(
+        tmp_path / "periodic",
+        ["task=vae", *FAST, "trainer.max_steps=3", "trainer.val_check_interval=3",
+         "callbacks.last_checkpoint.every_n_steps=2"],
+    )  # fmt: skip
+    from globaldiff.lightning.checkpointing import LastCheckpoint
+
+    saved = []
+    original = LastCheckpoint._save
+
+    def recording(self, trainer):
+        saved.append(trainer.global_step)
+        original(self, trainer)
+
+    LastCheckpoint._save = recording
+    try:
+        periodic = train(cfg)
+    finally:
+        LastCheckpoint._save = original
+    # step 2 (periodic); at step 3 the validation's ModelCheckpoint already wrote the final state
+    assert saved == [2]
+    assert torch.load(periodic["last_ckpt"], weights_only=False)["global_step"] == 3
+
+
+def test_last_checkpoint_is_the_final_state_under_ddp_sim(tmp_path):
+    run_dir = tmp_path / "outputs" / "ddp"
+    run_train(
+        ["trainer=ddp_sim", "task=vae", f"hydra.run.dir={run_dir}", *FAST,
+         "trainer.max_steps=7", "trainer.max_epochs=-1", "trainer.val_check_interval=5"],
+        tmp_path,
+    )  # fmt: skip
+    state = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=False)
+    assert state["global_step"] == 7
