@@ -6,6 +6,8 @@ after a validation. The steps after the last validation are then never saved: a 
 generates from it, or resumes from it, gets an older model than the one that was trained.
 :class:`LastCheckpoint` also writes it every ``every_n_steps`` optimizer steps (so a killed run
 loses at most that many) and when ``fit`` ends, by ``max_steps``, ``max_epochs`` or an early stop.
+Where a ``ModelCheckpoint`` keeps ``last.ckpt`` (``save_last``), that callback is asked to write it,
+so the file has one writer and keeps its name; otherwise this callback writes ``dirpath/filename``.
 It goes through the trainer's checkpoint IO (:class:`~globaldiff.utils.checkpoint.AtomicCheckpointIO`
 in this project: a temporary file renamed into place) and is called on every rank, as
 ``Trainer.save_checkpoint`` requires under DDP; rank 0 writes it.
@@ -34,21 +36,33 @@ class LastCheckpoint(L.Callback):
     def _save(self, trainer: L.Trainer) -> None:
         if trainer.fast_dev_run or trainer.sanity_checking:
             return
-        trainer.save_checkpoint(self.path)
+        # A ModelCheckpoint that keeps last.ckpt writes it itself, so that there is one writer of
+        # the file (a second one makes Lightning version its name, last-v1.ckpt).
+        keepers = [c for c in trainer.checkpoint_callbacks if getattr(c, "save_last", False)]
+        for callback in keepers:
+            callback._save_last_checkpoint(trainer, callback._monitor_candidates(trainer))
+        if not keepers:
+            trainer.save_checkpoint(self.path)
         self._saved_step = trainer.global_step
+
+    def _saved_this_step(self, trainer: L.Trainer) -> bool:
+        step = trainer.global_step
+        return step == self._saved_step or any(
+            getattr(c, "_last_global_step_saved", None) == step and getattr(c, "save_last", False)
+            for c in trainer.checkpoint_callbacks
+        )
 
     def on_train_batch_end(self, trainer: L.Trainer, pl_module, outputs, batch, batch_idx) -> None:
         step = trainer.global_step
-        if self.every_n_steps and step % self.every_n_steps == 0 and step != self._saved_step:
+        if (
+            self.every_n_steps
+            and step % self.every_n_steps == 0
+            and not self._saved_this_step(trainer)
+        ):
             self._save(trainer)
 
     def on_train_end(self, trainer: L.Trainer, pl_module) -> None:
-        # Unless a ModelCheckpoint already saved this very step (its last.ckpt is then the final
-        # state, written mid-loop, which a resume continues from exactly).
-        step = trainer.global_step
-        if any(
-            getattr(c, "_last_global_step_saved", None) == step and getattr(c, "save_last", False)
-            for c in trainer.checkpoint_callbacks
-        ):
-            return
-        self._save(trainer)
+        # Unless last.ckpt already holds this very step (then it was written mid-loop, at the
+        # step's validation, and a resume continues from it exactly).
+        if not self._saved_this_step(trainer):
+            self._save(trainer)
