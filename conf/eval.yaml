@@ -43,6 +43,6 @@ print_config: false
 
 hydra:
   run:
-    dir: ${paths.output_dir}/eval/${split}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${paths.output_dir}/eval/${split}/${run_stamp:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false

@@ -43,6 +43,6 @@ run_dir: ${hydra:runtime.output_dir}
 
 hydra:
   run:
-    dir: ${paths.output_dir}/generate/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${paths.output_dir}/generate/${run_stamp:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false

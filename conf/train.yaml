@@ -46,9 +46,9 @@ print_config: true
 
 hydra:
   run:
-    dir: ${paths.output_dir}/runs/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${paths.output_dir}/runs/${task.name}/${run_stamp:%Y-%m-%d_%H-%M-%S}
   sweep:
-    dir: ${paths.output_dir}/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${paths.output_dir}/multirun/${run_stamp:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
   job:
     chdir: false

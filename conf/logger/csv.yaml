@@ -1,5 +1,6 @@
+# <run_dir>/metrics.csv, one continuous history across resumes (globaldiff.tracking.CSVLogger).
 csv:
-  _target_: lightning.pytorch.loggers.CSVLogger
+  _target_: globaldiff.tracking.CSVLogger
   save_dir: ${run_dir}
   name: ""
   version: ""

@@ -78,7 +78,8 @@ def pretrained_checkpoint(cfg: DictConfig, task: str) -> Path:
         log.info("reusing the pretrained %s at %s", task, ckpt)
         return ckpt
     with _locked(Path(cfg.pretrain.dir) / f".{task}-{digest}.lock"):
-        if ckpt.is_file():  # built by another job while this one waited
+        if ckpt.is_file():
+            log.info("reusing the pretrained %s that another job built meanwhile: %s", task, ckpt)
             return ckpt
         log.info("pretraining the %s once for every job that shares it: %s", task, folder)
         with atomic_directory(folder) as staging:

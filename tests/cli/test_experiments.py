@@ -22,6 +22,7 @@ PROJECT = Path(__file__).resolve().parents[2]
 def run_train(args: list[str], cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess:
     env = {**os.environ, "GLOBALDIFF_ROOT": str(cwd), "WANDB_MODE": "offline"}
     env.pop("LOCAL_RANK", None)
+    env.pop("WANDB_SERVICE", None)  # not the wandb service of an in-process test
     done = subprocess.run(
         [sys.executable, "-m", "globaldiff.cli.train", *args],
         cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,
@@ -180,6 +181,24 @@ def test_last_checkpoint_is_the_final_state(tmp_path):
     # step 2 (periodic); at step 3 the validation's ModelCheckpoint already wrote the final state
     assert saved == [2]
     assert torch.load(periodic["last_ckpt"], weights_only=False)["global_step"] == 3
+
+
+def test_periodic_last_checkpoint_at_a_validation_step_keeps_best_selection(tmp_path):
+    # every_n_steps on the validation grid: each validation step is also a periodic save
+    cfg = compose_config(
+        tmp_path,
+        ["task=vae", *FAST, "trainer.max_steps=12", "trainer.max_epochs=-1",
+         "callbacks.last_checkpoint.every_n_steps=4"],
+    )  # fmt: skip
+    result = train(cfg)
+    from globaldiff.tracking import read_metrics_rows
+
+    _, rows = read_metrics_rows(Path(result["run_dir"]) / "metrics.csv")
+    val = {int(r["step"]) + 1: float(r["val/loss"]) for r in rows if r.get("val/loss")}
+    assert sorted(val) == [4, 8, 12]
+    assert result["best_ckpt"], "no best checkpoint: the validations' top-k saves were skipped"
+    best = torch.load(result["best_ckpt"], weights_only=False)["global_step"]
+    assert best == min(val, key=val.get)
 
 
 def test_last_checkpoint_is_the_final_state_under_ddp_sim(tmp_path):

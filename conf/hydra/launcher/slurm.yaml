@@ -1,8 +1,10 @@
 # SLURM through hydra-submitit-launcher (pip install 'globaldiff[slurm]'): the plugin's submitit_slurm
 # launcher with GlobalDiff's defaults. globaldiff-train -m hydra/launcher=slurm trainer=multinode ...
-# one task per GPU, as Lightning's SLURM environment expects. On preemption or timeout submitit
-# checkpoints the job and requeues it (max_num_timeout times); the requeued job resumes from
-# <run_dir>/checkpoints/last.ckpt when launched with ckpt_path=last (which starts fresh when there is none).
+# one task per GPU, as Lightning's SLURM environment expects. USR2 comes signal_delay_s before the
+# time limit (and on a preemption): callbacks.last_checkpoint saves last.ckpt at the step in
+# progress, then submitit requeues the job (max_num_timeout times); the requeued job resumes from
+# <run_dir>/checkpoints/last.ckpt when launched with ckpt_path=last (which starts fresh when there
+# is none). Tested with submitit_local: docs/multinode.md.
 defaults:
   - submitit_slurm
   - _self_

@@ -17,6 +17,8 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from ..distributed import register_resolvers as _register_resolvers
+
 log = logging.getLogger(__name__)
 
 __all__ = ["CONFIG_DIR", "build_module", "load_config", "main", "train"]
@@ -31,6 +33,7 @@ def _config_dir() -> Path:
 
 
 CONFIG_DIR = _config_dir()
+_register_resolvers()  # ${run_stamp:...} in hydra.run.dir, before Hydra composes a config
 # Tasks that train the generator; quickstart adds pretraining, evaluation and a clip around it.
 GENERATOR_TASKS = ("generator", "quickstart")
 
@@ -124,11 +127,15 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
     from ..distributed import finish_job, rank_zero
     from ..pretrained import resolve_auto_checkpoints
-    from ..tracking import finish_trackers, log_config
+    from ..tracking import checkpoint_step, finish_trackers, log_config, prepare_resume
 
     run_dir = Path(cfg.run_dir)
     if cfg.get("print_config") and rank_zero():
         _print_config(cfg)
+    fingerprint = _fingerprint(cfg)
+    finished = _finished_result(cfg, run_dir, fingerprint)
+    if finished is not None:
+        return finished
     resolve_auto_checkpoints(cfg)
     L.seed_everything(cfg.seed, workers=True)
     audio = instantiate(cfg.audio)
@@ -143,7 +150,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         from lightning.pytorch.callbacks import EarlyStopping
 
         callbacks.append(EarlyStopping(monitor=cfg.task.monitor, mode="min", **stopping))
+    resume = _resume_path(cfg, run_dir)
     loggers = [instantiate(c) for c in (cfg.get("logger") or {}).values() if c is not None]
+    # Before anything is logged: continue the killed run's CSV, TensorBoard and wandb records.
+    prepare_resume(loggers, checkpoint_step(resume) if resume else None)
     trainer = instantiate(
         cfg.trainer, callbacks=callbacks, logger=loggers or False, default_root_dir=str(run_dir)
     )
@@ -154,7 +164,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
         with atomic_output(run_dir / "config_resolved.yaml") as tmp:
             tmp.write_text(OmegaConf.to_yaml(resolved))
-    trainer.fit(module, datamodule=data, ckpt_path=_resume_path(cfg, run_dir))
+    trainer.fit(module, datamodule=data, ckpt_path=resume)
     checkpoints = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
     best = next((c.best_model_path for c in checkpoints if c.monitor and c.best_model_path), None)
     last = next((c.last_model_path for c in checkpoints if c.last_model_path), None)
@@ -165,6 +175,16 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("test/")
         }
     is_rank_zero = trainer.global_rank == 0
+    # how it was trained, and by which process its records were written
+    training = {
+        "world_size": int(trainer.world_size),
+        "num_nodes": int(trainer.num_nodes),
+        "global_rank": int(trainer.global_rank),
+        "pid": os.getpid(),
+        "cluster_environment": type(
+            getattr(trainer.strategy, "cluster_environment", None)
+        ).__name__,
+    }
     finish_job()  # the process group ends here; what follows runs on rank 0 alone
     results: dict[str, dict[str, float]] = {}
     if is_rank_zero and cfg.task.name in GENERATOR_TASKS:
@@ -175,7 +195,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             generator = GlobalDiffModule.load_from_checkpoint(best or last, map_location="cpu")
         generator = generator.cpu().eval()
         if cfg.task.get("evaluate_splits"):
-            results = _evaluate_after_training(cfg, generator, data, run_dir, best or last)
+            results = _evaluate_after_training(
+                cfg, generator, data, run_dir, best or last, training
+            )
             for split, values in results.items():
                 metrics |= {
                     f"{split}/{k}": float(v)
@@ -187,19 +209,84 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
             split = "test" if "test" in data.cache.splits else "val"
             render_comparison(generator, data.recordings(split)[0], run_dir / "media" / "clip.mp4")
-    if is_rank_zero:
-        finish_trackers(loggers)
-    return {
+    result = {
         "metrics": metrics,
         "run_dir": str(run_dir),
         "last_ckpt": last,
         "best_ckpt": best,
         "results": results,
     }
+    if is_rank_zero:
+        finish_trackers(loggers)
+        _write_finished(fingerprint, run_dir, result, training)
+    return result
+
+
+FINISHED_FILE = "finished.json"
+
+
+def _fingerprint(cfg: DictConfig) -> str:
+    """The config a run was trained with, less what does not change what it trains."""
+    import json
+
+    values = OmegaConf.to_container(cfg, resolve=True)
+    for key in ("ckpt_path", "print_config"):
+        values.pop(key, None)
+    return json.dumps(values, sort_keys=True, default=str)
+
+
+def _finished_result(cfg: DictConfig, run_dir: Path, fingerprint: str) -> dict[str, Any] | None:
+    """With ``ckpt_path=last``, the stored result of this run directory's job if it already
+    finished with this very config (a rerun sweep skips its finished jobs); else ``None``, and a
+    stale record is removed so that an unfinished retrain never passes for finished."""
+    import json
+
+    path = run_dir / FINISHED_FILE
+    if cfg.get("ckpt_path") == "last" and path.is_file():
+        try:
+            record = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            record = {}
+        if record.get("config") == fingerprint and "result" in record:
+            log.info(
+                "%s finished before with this config: not retrained (delete %s to retrain)",
+                run_dir,
+                path.name,
+            )
+            return record["result"]
+        log.info("%s was finished with another config: training resumes", run_dir)
+    from ..distributed import rank_zero
+
+    if rank_zero():
+        path.unlink(missing_ok=True)
+    return None
+
+
+def _write_finished(
+    fingerprint: str, run_dir: Path, result: dict[str, Any], training: dict[str, Any]
+) -> None:
+    import json
+    import time
+
+    from ..utils.io import atomic_output
+
+    record = {
+        "config": fingerprint,
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "training": training,
+        "result": result,
+    }
+    with atomic_output(run_dir / FINISHED_FILE) as tmp:
+        tmp.write_text(json.dumps(record, indent=2, default=str))
 
 
 def _evaluate_after_training(
-    cfg: DictConfig, generator, data, run_dir: Path, checkpoint: str | None
+    cfg: DictConfig,
+    generator,
+    data,
+    run_dir: Path,
+    checkpoint: str | None,
+    training: dict[str, Any] | None = None,
 ) -> dict[str, dict[str, float]]:
     """Evaluate ``task.evaluate_splits`` with the ``metrics`` settings; write ``results.json`` and
     ``results.md``."""
@@ -242,6 +329,7 @@ def _evaluate_after_training(
         "overrides": _job_overrides(),
         "run_dir": str(run_dir),
         "checkpoint": checkpoint,
+        "training": training or {},
         "evaluator": str(cfg.evaluator_ckpt_path),
         "evaluator_validation": evaluator.validation_summary,
         "protocol": settings.protocol,

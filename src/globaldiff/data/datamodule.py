@@ -136,11 +136,19 @@ class Beat2DataModule(L.LightningDataModule):
 
             log.info("writing the built-in synthetic corpus to %s", root)
             eval_minutes = self.synthetic.get("eval_minutes")
-            write_synthetic_beat2(
-                root, speakers=int(self.synthetic["speakers"]), minutes=float(self.synthetic["minutes"]),
-                seed=int(self.synthetic["seed"]), progress=self.progress,
-                eval_minutes=None if eval_minutes is None else float(eval_minutes),
-            )  # fmt: skip
+            try:
+                write_synthetic_beat2(
+                    root, speakers=int(self.synthetic["speakers"]),
+                    minutes=float(self.synthetic["minutes"]), seed=int(self.synthetic["seed"]),
+                    progress=self.progress,
+                    eval_minutes=None if eval_minutes is None else float(eval_minutes),
+                )  # fmt: skip
+            except FileExistsError:
+                # Another process (a second node's prepare_data on a shared file system) published
+                # the same deterministic corpus first: use it.
+                if not (root / "train_test_split.csv").is_file():
+                    raise
+                log.info("the synthetic corpus was written by another process meanwhile: %s", root)
         return root
 
     def _rest_joints(self, root: Path) -> tuple[dict[int, np.ndarray] | np.ndarray, str]:

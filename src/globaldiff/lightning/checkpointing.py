@@ -11,13 +11,26 @@ so the file has one writer and keeps its name; otherwise this callback writes ``
 It goes through the trainer's checkpoint IO (:class:`~globaldiff.utils.checkpoint.AtomicCheckpointIO`
 in this project: a temporary file renamed into place) and is called on every rank, as
 ``Trainer.save_checkpoint`` requires under DDP; rank 0 writes it.
+
+With ``save_on_signal`` (``USR2``: the signal submitit and the ``hydra/launcher=slurm`` config send
+before a timeout or a preemption) it also writes ``last.ckpt`` when that signal arrives, at the end
+of the training step in progress, and then hands the signal on: to the handler that was there
+before (submitit's, which requeues the job), or, if there was none, to the signal's default
+action. submitit's own handler saves nothing, so without this the requeued job would lose every
+step since the last periodic save. Under DDP the ranks agree on the step to save at (one boolean
+all-reduce per step), since ``Trainer.save_checkpoint`` must be called on all of them.
 """
 
 from __future__ import annotations
 
+import logging
+import signal
+import threading
 from pathlib import Path
 
 import lightning as L
+
+log = logging.getLogger(__name__)
 
 __all__ = ["LastCheckpoint"]
 
@@ -26,24 +39,84 @@ class LastCheckpoint(L.Callback):
     """Write ``dirpath/filename`` every ``every_n_steps`` training steps (0: never in between) and
     at the end of ``fit``."""
 
-    def __init__(self, dirpath: str | Path, every_n_steps: int = 100, filename: str = "last.ckpt"):
+    def __init__(
+        self,
+        dirpath: str | Path,
+        every_n_steps: int = 100,
+        filename: str = "last.ckpt",
+        save_on_signal: str | None = None,
+    ):
         if every_n_steps < 0:
             raise ValueError(f"every_n_steps must be >= 0, got {every_n_steps}")
         self.path = Path(dirpath) / filename
         self.every_n_steps = int(every_n_steps)
         self._saved_step: int | None = None
+        self.signal = None
+        if save_on_signal:
+            name = save_on_signal.upper()
+            self.signal = getattr(signal, name if name.startswith("SIG") else f"SIG{name}", None)
+            if not isinstance(self.signal, signal.Signals):
+                raise ValueError(f"save_on_signal: no signal named {save_on_signal!r} (e.g. USR2)")
+        self._received: int | None = None
+        self._previous_handler = None
+        self._handing_on = False
+
+    def setup(self, trainer: L.Trainer, pl_module, stage: str) -> None:
+        if stage != "fit" or self.signal is None:
+            return
+        if threading.current_thread() is not threading.main_thread():
+            log.warning("not in the main thread: %s will not save last.ckpt", self.signal.name)
+            return
+        self._previous_handler = signal.signal(self.signal, self._on_signal)
+
+    def teardown(self, trainer: L.Trainer, pl_module, stage: str) -> None:
+        if stage == "fit" and self.signal is not None and self._previous_handler is not None:
+            signal.signal(self.signal, self._previous_handler)
+            self._previous_handler = None
+
+    def _on_signal(self, signum: int, frame) -> None:
+        # Only a flag: the model is mid-update here; the step's end saves it whole.
+        self._received = signum
+
+    def _signal_received(self, trainer: L.Trainer) -> bool:
+        received = self._received is not None
+        if trainer.world_size > 1:
+            received = trainer.strategy.reduce_boolean_decision(received, all=False)
+        return received
+
+    def _hand_on(self, trainer: L.Trainer) -> None:
+        signum = self._received if self._received is not None else self.signal
+        previous = self._previous_handler
+        signal.signal(self.signal, previous if previous is not None else signal.SIG_DFL)
+        self._previous_handler = None
+        self._received = None
+        self._handing_on = False
+        log.info(
+            "%s: saved %s at step %d", signal.Signals(signum).name, self.path, trainer.global_step
+        )
+        if callable(previous):
+            previous(signum, None)  # submitit: requeue and exit
+        elif previous in (signal.SIG_DFL, None):
+            signal.raise_signal(signum)  # what the signal would have done: end the process
 
     def _save(self, trainer: L.Trainer) -> None:
         if trainer.fast_dev_run or trainer.sanity_checking:
             return
         # A ModelCheckpoint that keeps last.ckpt writes it itself, so that there is one writer of
         # the file (a second one makes Lightning version its name, last-v1.ckpt).
+        self._saved_step = trainer.global_step
         keepers = [c for c in trainer.checkpoint_callbacks if getattr(c, "save_last", False)]
         for callback in keepers:
+            # ModelCheckpoint skips a validation's top-k save at a step it has already saved: a
+            # periodic last.ckpt at a validation step must not stop that step from being "best".
+            saved_before = callback._last_global_step_saved
             callback._save_last_checkpoint(trainer, callback._monitor_candidates(trainer))
+            callback._last_global_step_saved = saved_before
         if not keepers:
             trainer.save_checkpoint(self.path)
-        self._saved_step = trainer.global_step
+            if trainer.is_global_zero:  # as ModelCheckpoint does: loggers flush what it covers
+                for logger in trainer.loggers:
+                    logger.after_save_checkpoint(self)
 
     def _saved_this_step(self, trainer: L.Trainer) -> bool:
         step = trainer.global_step
@@ -52,8 +125,20 @@ class LastCheckpoint(L.Callback):
             for c in trainer.checkpoint_callbacks
         )
 
+    @property
+    def _last_global_step_saved(self) -> int | None:
+        # what loggers' after_save_checkpoint read (wandb's run record), as on a ModelCheckpoint
+        return self._saved_step
+
     def on_train_batch_end(self, trainer: L.Trainer, pl_module, outputs, batch, batch_idx) -> None:
         step = trainer.global_step
+        if self.signal is not None and not self._handing_on and self._signal_received(trainer):
+            if not self._saved_this_step(trainer):
+                self._save(trainer)
+            # Handed on when the next step starts (or fit ends): Lightning logs this step's
+            # metrics after this hook, and they belong to the history the checkpoint covers.
+            self._handing_on = True
+            return
         if (
             self.every_n_steps
             and step % self.every_n_steps == 0
@@ -61,7 +146,14 @@ class LastCheckpoint(L.Callback):
         ):
             self._save(trainer)
 
+    def on_train_batch_start(self, trainer: L.Trainer, pl_module, batch, batch_idx) -> None:
+        if self._handing_on:
+            self._hand_on(trainer)
+
     def on_train_end(self, trainer: L.Trainer, pl_module) -> None:
+        if self._handing_on:
+            self._hand_on(trainer)
+            return
         # Unless last.ckpt already holds this very step (then it was written mid-loop, at the
         # step's validation, and a resume continues from it exactly).
         if not self._saved_this_step(trainer):
