@@ -3,6 +3,7 @@
 globaldiff-analyze error-accumulation [--npz F] [--rest-joints F --speaker N] --out DIR
 globaldiff-analyze fingertip-trajectory --motion local=L.npz --motion global=G.npz --out fig.png
 globaldiff-analyze fgd-ruler --out DIR [--split val] [evaluator_ckpt_path=E|auto] [data=...]
+globaldiff-analyze model-error-depth --checkpoint local=A.ckpt --checkpoint full=B.ckpt --out DIR
 """
 
 from __future__ import annotations
@@ -67,7 +68,121 @@ def _parser() -> argparse.ArgumentParser:
     ruler.add_argument("--split", default="val", choices=("val", "test"))
     ruler.add_argument("--seed", type=int, default=0, help="noise seed")
     ruler.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
+    depth = commands.add_parser(
+        "model-error-depth",
+        help="error accumulation in trained models: joint position error vs tree depth",
+        description="Each checkpoint generates held-out windows from their true seed, speech and "
+        "speaker; each joint's pelvis-relative position error against the recording, by depth in "
+        "the tree, with a 95%% t-interval over the checkpoints of one label (its seeds). Writes "
+        "model_error_depth.csv, model_error_joints.csv and model_error_depth.png to --out, with the "
+        "reference of each window's last seed frame held still (a model that does not move). "
+        "Trailing key=value arguments are globaldiff-eval overrides (paths.root_dir=, data=, ...).",
+    )
+    depth.add_argument(
+        "--checkpoint", action="append", required=True, metavar="LABEL=CKPT",
+        help="a labelled generator checkpoint; repeat a label for its seeds",
+    )  # fmt: skip
+    depth.add_argument("--out", type=Path, required=True, help="output folder")
+    depth.add_argument("--split", default="test", choices=("val", "test"))
+    depth.add_argument("--windows", type=int, default=64, help="held-out windows (default 64)")
+    depth.add_argument("--batch-size", type=int, default=16)
+    depth.add_argument("--seed", type=int, default=0, help="sampling seed")
+    depth.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
     return parser
+
+
+def _model_error_depth(args: argparse.Namespace, console) -> int:
+    import numpy as np
+    import torch
+    from hydra.utils import instantiate
+    from rich.table import Table
+    from torch.utils.data import DataLoader, Subset
+
+    from ..analysis.model_error import (
+        HELD_SEED,
+        depth_profiles,
+        generated_joint_errors,
+        held_seed_joint_errors,
+        plot_depth_profiles,
+        write_depth_csv,
+    )
+    from ..kinematics import Skeleton
+    from ..lightning import GlobalDiffModule
+    from ..utils import atomic_output
+    from .train import load_config
+
+    try:
+        pairs = [c.split("=", 1) for c in args.checkpoint]
+        if any(len(p) != 2 for p in pairs):
+            raise ValueError("each --checkpoint is LABEL=CKPT, e.g. --checkpoint local=last.ckpt")
+        for _, path in pairs:
+            if not Path(path).is_file():
+                raise FileNotFoundError(f"no checkpoint at {path}")
+        cfg = load_config(
+            [*args.overrides, f"split={args.split}"], "eval", run_dir=args.out / "eval"
+        )
+        audio = instantiate(cfg.audio)
+        datasets = {}
+        errors: dict[str, list[np.ndarray]] = {}
+        for label, path in pairs:
+            module = GlobalDiffModule.load_for_sampling(path, map_location="cpu").eval()
+            kind = module.representation.kind
+            if kind not in datasets:
+                data = instantiate(cfg.data, representation=kind, audio=audio)
+                data.setup("test")
+                if args.split not in data.datasets:
+                    raise ValueError(f"no {args.split} split in this data")
+                windows = data.datasets[args.split]
+                count = min(args.windows, len(windows))
+                chosen = np.linspace(0, len(windows) - 1, count).round().astype(int)
+                datasets[kind] = Subset(windows, sorted(set(chosen.tolist())))
+            loader = DataLoader(datasets[kind], batch_size=args.batch_size, shuffle=False)
+            torch.manual_seed(args.seed)
+            errors.setdefault(label, []).append(
+                generated_joint_errors(module, loader, seed=args.seed)
+            )
+            console.print(f"{label}: {path} ({kind}, {len(datasets[kind])} windows)")
+    except (FileNotFoundError, KeyError, ValueError) as error:
+        console.print(f"[red]error:[/red] {error}", highlight=False, soft_wrap=True)
+        return 2
+    # The reference of a model that does not move: each window's last seed frame held still.
+    kind, windows = next(iter(datasets.items()))
+    from ..representation import MotionRepresentation
+
+    errors[HELD_SEED] = [
+        held_seed_joint_errors(
+            DataLoader(windows, batch_size=args.batch_size, shuffle=False),
+            MotionRepresentation(kind),
+            int(module.hparams.seed_frames),
+        )
+    ]
+    profiles = depth_profiles(errors)
+    csv_path = write_depth_csv(profiles, args.out / "model_error_depth.csv")
+    names = Skeleton.smplx().names
+    depth_of = Skeleton.smplx().depth
+    with atomic_output(args.out / "model_error_joints.csv") as tmp, tmp.open("w") as handle:
+        handle.write("label,checkpoint,joint,name,depth,error_m\n")
+        for label, arrays in errors.items():
+            for k, array in enumerate(arrays):
+                for j, value in enumerate(array):
+                    handle.write(f"{label},{k},{j},{names[j]},{depth_of[j]},{value:.6g}\n")
+    title = f"{args.split} split, {len(next(iter(datasets.values())))} windows, pelvis-relative"
+    png_path = plot_depth_profiles(profiles, args.out / "model_error_depth.png", title=title)
+    table = Table(title="position error by depth (cm, 95% interval over checkpoints)")
+    table.add_column("depth", justify="right")
+    for p in profiles:
+        table.add_column(f"{p.label} (n={p.checkpoints})", justify="right")
+    for d in profiles[0].depth:
+        table.add_row(
+            str(int(d)),
+            *(
+                f"{100 * p.mean[d]:.2f} [{100 * p.low[d]:.2f}, {100 * p.high[d]:.2f}]"
+                for p in profiles
+            ),
+        )
+    console.print(table)
+    console.print(f"wrote {csv_path} and {png_path}")
+    return 0
 
 
 def _fgd_ruler(args: argparse.Namespace, console) -> int:
@@ -170,6 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         return _fingertip_trajectory(args, console)
     if args.command == "fgd-ruler":
         return _fgd_ruler(args, console)
+    if args.command == "model-error-depth":
+        return _model_error_depth(args, console)
     try:
         result, csv_path, png_path = run_error_accumulation(
             out_dir=args.out,
