@@ -93,6 +93,10 @@ def test_experiments_and_debug_configs_set_what_they_say(tmp_path):
     optuna = compose_config(tmp_path, ["hparams_search=optuna"])
     assert optuna.optimized_metric == "val/fgd"
     assert compose_config(tmp_path, ["debug=overfit"]).trainer.overfit_batches == 4
+    synthetic = compose_config(tmp_path, ["experiment=ablation_synthetic", "+ablation=local"])
+    assert (synthetic.trainer.max_steps, synthetic.trainer.max_epochs) == (4000, -1)
+    assert synthetic.task.name == "quickstart" and synthetic.task.render_clip is False
+    assert synthetic.representation.kind == "local"  # the ablation row still applies
     main_job = compose_config(tmp_path, [])
     assert main_job.task.name == "quickstart" and main_job.task.evaluate_splits == ["val", "test"]
     assert main_job.vae_ckpt_path == "auto" and main_job.evaluator_ckpt_path == "auto"

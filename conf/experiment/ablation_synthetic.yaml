@@ -1,0 +1,24 @@
+# @package _global_
+# The synthetic ablation's schedule under the official defaults: 4000 steps, the first length at
+# which one seed separates local from full (docs/results/ablation_length.md; below 3000 steps the
+# raw-frame models do not move). Each job is the quickstart pipeline without the clip: it trains,
+# then evaluates val and test into its results.json. The sweep has a fixed folder, so that a rerun
+# with ckpt_path=last resumes its killed job and skips its finished ones (docs/resume.md):
+#   globaldiff-train -m experiment=ablation_synthetic +ablation=local,global_lj_ls_lm seed=0,1,2 ckpt_path=last
+#   globaldiff-report outputs/multirun/ablation_synthetic
+# About 30-45 min a job on 2 CPU cores (an estimate from the rates in docs/results/ablation_length.md).
+defaults:
+  - override /task: quickstart
+  - override /data: synthetic
+  - override /model: small
+  - override /trainer: cpu
+
+task:
+  render_clip: false
+trainer:
+  max_steps: 4000
+  max_epochs: -1
+
+hydra:
+  sweep:
+    dir: ${paths.output_dir}/multirun/ablation_synthetic
