@@ -23,7 +23,7 @@ GROUPS = {
     "trainer": ["cpu", "gpu", "ddp", "ddp_sim", "multinode"],
     "logger": ["csv", "tensorboard", "wandb", "many", "none"],
     "callbacks": ["default", "evaluation", "media"],
-    "experiment": ["quickstart", "paper_all_speakers", "paper_speaker2"],
+    "experiment": ["quickstart", "paper_all_speakers", "paper_speaker2", "ablation_synthetic"],
     "debug": ["fast_dev_run", "overfit"],
     "hparams_search": ["optuna", "ablation_grid"],
     "hydra/launcher": ["basic", "slurm", "submitit_slurm"],
