@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .catalog import BASELINE_SOURCES, METRICS, SOURCES
 from .kinematics import Skeleton
 from .metrics import (
     ALL_JOINTS,
@@ -67,15 +68,10 @@ __all__ = [
     "training_mean_speed",
 ]
 
-BASELINES = ("ground_truth", "random_clip", "mean_pose")
-SOURCE_PREFIXES = {
-    "model": "",
-    "ground_truth": "gt_",
-    "random_clip": "random_clip_",
-    "mean_pose": "mean_pose_",
-}
-# Every per-source metric key (the model also has face_mse and face_lvd).
-METRIC_KEYS = ("fgd", "beat_align", "diversity", "jitter", "fingertip_jitter")
+BASELINES = tuple(source.name for source in BASELINE_SOURCES)
+SOURCE_PREFIXES = {source.name: source.prefix for source in SOURCES}
+# Every per-source metric key (the model also has the face's, and each part evaluator fgd_<part>).
+METRIC_KEYS = tuple(m.key for m in METRICS if not m.model_only and m.part is None)
 # BEAT2's per-joint mean joint speeds (PantoMatrix emage_evaltools), BeatAlign's normaliser.
 MEAN_VELOCITY_FILE = "mean_vel_smplxflame_30.npy"
 

@@ -33,6 +33,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .catalog import LOSS_TERM_NAMES, LOSS_TERMS
 from .kinematics import Skeleton, angular_matrix, geodesic_angle
 from .representation import MotionRepresentation
 
@@ -248,32 +249,28 @@ class ConstraintLosses(nn.Module):
     a second time.
     """
 
-    TERMS = ("simple", "position", "anchor", "angular", "latent", "geodesic", "seed")
+    TERMS = LOSS_TERM_NAMES  # globaldiff.catalog.LOSS_TERMS: names, symbols, default weights
 
     def __init__(
         self,
-        simple: float = 1.0,
-        position: float = 1.0,
-        anchor: float = 1.0,
-        angular: float = 1.0,
-        latent: float = 0.2,
-        geodesic: float = 1e-3,
-        seed: float = 0.1,
+        *,
         beta: float = 0.02,
         derivative_weight: float = 10.0,
         anchor_distance: float = 0.05,
         merge_anchors: bool = True,
+        **weights: float,
     ) -> None:
+        """``weights``: ``<term>=<weight>`` for the terms of :data:`globaldiff.catalog.LOSS_TERMS`
+        (``simple``, ``position``, ``anchor``, ``angular``, ``latent``, ``geodesic``, ``seed``);
+        a term not given keeps its default (the official code's)."""
         super().__init__()
-        self.weights = {
-            "simple": simple,
-            "position": position,
-            "anchor": anchor,
-            "angular": angular,
-            "latent": latent,
-            "geodesic": geodesic,
-            "seed": seed,
-        }
+        unknown = sorted(set(weights) - set(LOSS_TERM_NAMES))
+        if unknown:
+            raise TypeError(
+                f"unknown loss terms {unknown}: the terms are {list(LOSS_TERM_NAMES)} "
+                "(globaldiff.catalog.LOSS_TERMS)"
+            )
+        self.weights = {term.name: weights.get(term.name, term.weight) for term in LOSS_TERMS}
         for name, weight in self.weights.items():
             if weight < 0:
                 raise ValueError(f"loss weight {name}={weight} must be >= 0")

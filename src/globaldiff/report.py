@@ -38,6 +38,8 @@ from typing import Any
 
 import numpy as np
 
+from .catalog import ABLATION_TERMS, BASELINE_SOURCES, EVALUATED_SPLITS, SOURCES
+from .catalog import METRICS as CATALOG_METRICS
 from .utils.io import atomic_output
 
 __all__ = [
@@ -67,35 +69,30 @@ __all__ = [
     "write_report",
 ]
 
-SPLITS = ("test", "val")
-# (key in results.json, table header, goal): goal True when higher is better, False when lower
-# is better, None when the value closest to the ground truth's (the ``gt_<key>`` row) is best.
-METRICS: tuple[tuple[str, str, bool | None], ...] = (
-    ("fgd", "FGD ↓", False),
-    ("beat_align", "BeatAlign ↑", True),
-    ("diversity", "Diversity ↑", True),
-    ("face_mse", "MSE ↓", False),
-    ("jitter", "Jitter →GT", None),
-    ("fingertip_jitter", "Fingertip jitter →GT", None),
-    ("fgd_body", "FGD body ↓", False),
-    ("fgd_hands", "FGD hands ↓", False),
+SPLITS = EVALUATED_SPLITS
+# (key in results.json, table header, goal), from :data:`globaldiff.catalog.METRICS`: goal True
+# when higher is better, False when lower is better, None when the value closest to the ground
+# truth's (the ``gt_<key>`` row) is best.
+METRICS: tuple[tuple[str, str, bool | None], ...] = tuple(
+    (m.key, m.header, m.goal) for m in CATALOG_METRICS if m.in_ablation
 )
 # Columns shown only when some job has them (results.json files before the jitter metrics lack
 # them; per-part FGD needs metrics.part_evaluators); the others are always in the table.
-OPTIONAL_METRICS = frozenset({"jitter", "fingertip_jitter", "fgd_body", "fgd_hands"})
+OPTIONAL_METRICS = frozenset(m.key for m in CATALOG_METRICS if m.optional)
 # The paper's ablation rows, in the paper's order; other rows follow, sorted by label.
 PAPER_ROWS = (
     "local",
     "global",
-    "global + L_j",
-    "global + L_j + L_s",
-    "global + L_j + L_s + L_m",
+    *(
+        "global + " + " + ".join(term.symbol for term in ABLATION_TERMS[:n])
+        for n in range(1, len(ABLATION_TERMS) + 1)
+    ),
 )
 # Baseline rows: (label, key prefix in a split's metrics), drawn above the model rows.
-BASELINES = (("ground truth", "gt_"), ("random clip", "random_clip_"), ("mean pose", "mean_pose_"))
+BASELINES = tuple((source.label, source.prefix) for source in BASELINE_SOURCES)
 # Loss weights that switch a term into a derived label, in label order.
 # L_simple and L_pos are on in every ablation row; the rows differ in the multi-level constraints.
-LOSS_TERMS = (("anchor", "L_j"), ("angular", "L_s"), ("latent", "L_m"))
+LOSS_TERMS = tuple((term.name, term.symbol) for term in ABLATION_TERMS)
 CONFIDENCE = 0.95  # of the across-seed t-intervals
 SIGNIFICANCE_LEVEL = 0.05  # Welch's test: not significant when p >= this
 NOT_SIGNIFICANT_PREVIOUS = "†"  # no significant difference from the model row above
@@ -1009,24 +1006,9 @@ def write_report(
 # --------------------------------------------------------------------------- one evaluation's table
 # The table of one evaluation (results.md of a job, globaldiff-eval's output): one row per metric,
 # one column per source. The ablation table above aggregates many such evaluations.
-_ROWS = (
-    ("model", ""),
-    ("ground truth", "gt_"),
-    ("random clip", "random_clip_"),
-    ("mean pose", "mean_pose_"),
-)
-_COLUMNS = (
-    ("fgd", "FGD ↓"),
-    ("fgd_body", "FGD body ↓"),
-    ("fgd_hands", "FGD hands ↓"),
-    ("beat_align", "BeatAlign ↑"),
-    ("diversity", "Diversity ↑"),
-    ("jitter", "Jitter (m/s²)"),
-    ("fingertip_jitter", "Fingertip jitter"),
-    ("face_mse", "face MSE ↓"),
-    ("face_lvd", "face LVD ↓"),
-)
-_PART_COLUMNS = frozenset({"fgd_body", "fgd_hands"})
+_ROWS = tuple((source.label, source.prefix) for source in SOURCES)
+_COLUMNS = tuple((m.key, m.summary_header) for m in CATALOG_METRICS)
+_PART_COLUMNS = frozenset(m.key for m in CATALOG_METRICS if m.part)
 
 
 def _cell(results: dict[str, Any], key: str, markdown: bool = False) -> str:

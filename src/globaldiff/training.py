@@ -291,7 +291,7 @@ def _evaluate_after_training(
             generator, evaluator, data.recordings(split), mean_speed, settings, seed=cfg.seed
         )
         print_results({**results[split], "split": split})
-    from .losses import ConstraintLosses
+    from .catalog import LOSS_TERM_NAMES
 
     ablation = cfg.get("ablation") or {}
     record = {
@@ -299,7 +299,7 @@ def _evaluate_after_training(
         "ablation": ablation.get("name"),
         "ablation_label": ablation.get("label"),
         "representation": cfg.representation.kind,
-        "loss": {k: float(cfg.loss[k]) for k in ConstraintLosses.TERMS if k in cfg.loss},
+        "loss": {k: float(cfg.loss[k]) for k in LOSS_TERM_NAMES if k in cfg.loss},
         "seed": int(cfg.seed),
         "overrides": _job_overrides(),
         "run_dir": str(run_dir),
