@@ -194,13 +194,13 @@ def _fgd_ruler(args: argparse.Namespace, console) -> int:
     from ..evaluation import MetricSettings
     from ..lightning.evaluation import load_evaluator, mean_pose_frame
     from ..representation import MotionRepresentation
-    from .eval import _evaluator_path
+    from .eval import _resolve_pretrained
 
     try:
         cfg = load_config(
             [*args.overrides, f"split={args.split}"], "eval", run_dir=args.out / "eval"
         )
-        evaluator_path = _evaluator_path(cfg)
+        evaluator_path = _resolve_pretrained(cfg)
         if evaluator_path is None:
             raise ValueError("the ruler needs an evaluator: evaluator_ckpt_path=auto or a path")
         evaluator = load_evaluator(evaluator_path)

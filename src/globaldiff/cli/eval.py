@@ -53,35 +53,33 @@ def _training_config(cfg: DictConfig) -> DictConfig:
     return train_cfg
 
 
-def _evaluator_path(cfg: DictConfig) -> str | None:
-    """``evaluator_ckpt_path``: a path, ``null``, or ``auto`` (the cached evaluator of this
-    corpus, found or built exactly as ``globaldiff-train`` would)."""
-    spec = cfg.get("evaluator_ckpt_path")
-    if spec in (None, "", "null"):
-        return None
-    if spec != "auto":
-        return str(spec)
-    from ..pretrained import pretrained_checkpoint
-    from ..training import train
-
-    return str(pretrained_checkpoint(_training_config(cfg), "evaluator", train_fn=train))
-
-
-def _resolve_part_evaluators(cfg: DictConfig) -> None:
-    """``metrics.part_evaluators``' ``auto`` entries -> the cached part evaluators (as training
-    finds them)."""
+def _resolve_pretrained(cfg: DictConfig) -> str | None:
+    """``evaluator_ckpt_path`` (a path, ``null``, or ``auto``: the cached evaluator of this
+    corpus) and ``metrics.part_evaluators``' ``auto`` entries, found or built exactly as
+    ``globaldiff-train`` would, from one composed training config. Returns the evaluator's path
+    (``None``: no FGD) and sets the part evaluators' paths in ``cfg``."""
     from omegaconf import open_dict
 
-    from ..pretrained import resolve_part_evaluators
+    from ..pretrained import pretrained_checkpoint, resolve_part_evaluators
     from ..training import train
 
+    spec = cfg.get("evaluator_ckpt_path")
     parts = cfg.metrics.get("part_evaluators") or {}
-    if not any(spec == "auto" for spec in parts.values()):
-        return
+    need_parts = any(path == "auto" for path in parts.values())
+    if spec in (None, "", "null"):
+        evaluator = None
+    elif spec != "auto":
+        evaluator = str(spec)
+    if spec != "auto" and not need_parts:
+        return evaluator
     train_cfg = _training_config(cfg)
-    resolve_part_evaluators(train_cfg, train)
-    with open_dict(cfg):
-        cfg.metrics.part_evaluators = train_cfg.metrics.part_evaluators
+    if spec == "auto":
+        evaluator = str(pretrained_checkpoint(train_cfg, "evaluator", train_fn=train))
+    if need_parts:
+        resolve_part_evaluators(train_cfg, train)
+        with open_dict(cfg):
+            cfg.metrics.part_evaluators = train_cfg.metrics.part_evaluators
+    return evaluator
 
 
 def _check_request(cfg: DictConfig) -> None:
@@ -122,8 +120,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         representation = generator.representation
     else:
         representation = MotionRepresentation("global")
-    evaluator_path = _evaluator_path(cfg)
-    _resolve_part_evaluators(cfg)
+    evaluator_path = _resolve_pretrained(cfg)
     evaluator = load_evaluator(evaluator_path)
     if evaluator is None:
         log.warning("no FGD evaluator (evaluator_ckpt_path=null): FGD is null, the rest is scored")
