@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 
 from .distributed import register_resolvers
 
-__all__ = ["CONFIG_DIR", "config_dir", "load_config"]
+__all__ = ["CONFIG_DIR", "compose_group", "config_dir", "load_config"]
 
 
 def config_dir() -> Path:
@@ -53,3 +53,21 @@ def load_config(
         cfg.run_dir = str(run_dir if run_dir is not None else cfg.hydra.run.dir)
         del cfg.hydra
     return cfg
+
+
+def compose_group(group: str, option: str) -> DictConfig:
+    """One option of a config group (``compose_group("task", "vae")``) composed by Hydra, so its
+    defaults list and the search path apply, as when it is chosen on a command line.
+
+    Inside a running Hydra app (``globaldiff-train -m``) it uses that app's search path and
+    leaves its state (run directory, sweep, logging) untouched; elsewhere it initialises Hydra on
+    :data:`CONFIG_DIR` for the call only.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    name = f"{group}/{option}"
+    if GlobalHydra.instance().is_initialized():
+        return compose(name)[group]
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose(name)[group]

@@ -26,7 +26,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from .config import CONFIG_DIR
+from .config import compose_group
 from .utils.io import atomic_directory
 
 log = logging.getLogger(__name__)
@@ -47,7 +47,7 @@ TrainFn = Callable[[DictConfig], dict[str, Any]]
 
 
 def _task_config(task: str) -> DictConfig:
-    return OmegaConf.load(CONFIG_DIR / "task" / f"{task}.yaml")
+    return compose_group("task", task)
 
 
 def pretrained_key(cfg: DictConfig, task: str, part: str | None = None) -> dict:
@@ -130,8 +130,8 @@ def _pretraining_config(
             sub.task.module.part = part
         sub.run_dir = str(run_dir)
         sub.seed = int(cfg.pretrain.seed)
-        sub.callbacks = OmegaConf.load(CONFIG_DIR / "callbacks" / "default.yaml")
-        sub.logger = OmegaConf.load(CONFIG_DIR / "logger" / "csv.yaml")
+        sub.callbacks = compose_group("callbacks", "default")
+        sub.logger = compose_group("logger", "csv")
         sub.trainer.devices = 1
         sub.trainer.num_nodes = 1
         sub.trainer.strategy = "auto"
