@@ -172,3 +172,29 @@ def test_ablation_parts_rescores_a_sweep_with_part_evaluators(tiny_multirun, tmp
         == 0
     )
     assert (out / jobs[0]["job_dir"].name / "results.json").stat().st_mtime_ns == stamp
+
+
+def test_ablation_curves_finds_each_seeds_lowest_validation_step(tmp_path, capsys):
+    """benchmarks/ablation_curves.py: one curve per job from its metrics.csv, the row label and
+    seed from its results.json, the lowest val/loss and its step printed, a CSV and a plot."""
+    bench = _benchmark("ablation_curves")
+    sweep = tmp_path / "sweep"
+    for job, (representation, seed, lowest) in enumerate([("local", 0, 200), ("global", 1, 300)]):
+        folder = sweep / str(job)
+        folder.mkdir(parents=True)
+        result = {"representation": representation, "seed": seed, "splits": {"test": {}}}
+        (folder / "results.json").write_text(json.dumps(result))
+        lines = ["epoch,step,train/loss,val/loss,val/loss_simple"]
+        for step in range(100, 600, 100):
+            lines.append(f"0,{step},2.0,,")  # a training row: no validation value
+            lines.append(f"0,{step},,{1.0 + abs(step - lowest) / 1000},0.5")
+        (folder / "metrics.csv").write_text("\n".join(lines) + "\n")
+    out, plot = tmp_path / "curves.csv", tmp_path / "curves.png"
+    assert bench.main([str(sweep), "--out", str(out), "--plot", str(plot)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    local = next(line.split() for line in printed if line.startswith("local"))
+    assert local[1:4] == ["0", "1.0000", "200"] and local[-1] == "500"
+    assert next(line for line in printed if line.startswith("global")).split()[3] == "300"
+    rows = out.read_text().splitlines()
+    assert rows[0] == "label,seed,step,key,value" and len(rows) == 1 + 2 * 5 * 2
+    assert plot.stat().st_size > 10_000

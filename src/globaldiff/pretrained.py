@@ -62,7 +62,7 @@ def pretrained_key(cfg: DictConfig, task: str, part: str | None = None) -> dict:
         "task": task,
         "data": {**data, **overrides},
         "model": OmegaConf.to_container(cfg.model[task], resolve=True),
-        "module": OmegaConf.to_container(task_cfg.module, resolve=True),
+        "module": _module_key(OmegaConf.to_container(task_cfg.module, resolve=True)),
         "training": OmegaConf.to_container(cfg.pretrain[task], resolve=True),
         "seed": int(cfg.pretrain.seed),
     }
@@ -73,6 +73,25 @@ def pretrained_key(cfg: DictConfig, task: str, part: str | None = None) -> dict:
             raise ValueError(f"only the evaluator has parts, not the {task}")
         key["part"] = part
     return key
+
+
+def _module_key(module: dict[str, Any]) -> dict[str, Any]:
+    """The module settings in the key, with an AdamW optimizer written as ``lr`` and
+    ``weight_decay`` beside the others: the form of the settings before the ``_partial_``
+    optimizer configs, so the caches built then (and every figure scored with them) keep their
+    keys. Any other optimizer, or a scheduler, enters the key as its config."""
+    optimizer = module.get("optimizer")
+    plain = {"_target_", "_partial_", "lr", "weight_decay"}
+    if (
+        isinstance(optimizer, dict)
+        and optimizer.get("_target_") in ("torch.optim.AdamW", "torch.optim.adamw.AdamW")
+        and set(optimizer) <= plain
+        and module.get("scheduler") is None
+    ):
+        module = {k: v for k, v in module.items() if k not in ("optimizer", "scheduler")}
+        module["lr"] = optimizer.get("lr")
+        module["weight_decay"] = optimizer.get("weight_decay", 0.0)
+    return module
 
 
 @contextlib.contextmanager

@@ -100,9 +100,10 @@ def test_experiments_and_debug_configs_set_what_they_say(tmp_path):
     # the official schedule: batch 128 per GPU, Adam 1e-4 constant, value clipping, fp32, no EMA
     assert paper.data.speakers == "all" and paper.data.batch_size == 128
     module = paper.task.module
-    assert (module.optimizer, module.lr, module.warmup_steps, module.ema_decay) == (
-        "adam", 1e-4, 0, 0.0,
+    assert (module.optimizer._target_, module.optimizer.lr, module.optimizer.weight_decay) == (
+        "torch.optim.Adam", 1e-4, 0.0,
     )  # fmt: skip
+    assert module.scheduler is None and module.ema_decay == 0.0
     assert (paper.trainer.precision, paper.trainer.max_epochs) == (32, 1000)
     assert (paper.trainer.gradient_clip_val, paper.trainer.gradient_clip_algorithm) == (
         1.0, "value",

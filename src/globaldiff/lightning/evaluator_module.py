@@ -20,6 +20,7 @@ from ..kinematics import SMPLX_JOINT_GROUPS, SMPLX_NUM_JOINTS
 from ..models.blocks import Normalizer
 from ..models.evaluator import MotionAutoencoder
 from ..representation import MotionRepresentation
+from .optim import adamw, configured_optimizers, upgrade_legacy
 
 __all__ = [
     "EVALUATOR_PARTS",
@@ -76,14 +77,15 @@ class EvaluatorModule(L.LightningModule):
         self,
         autoencoder: MotionAutoencoder | None = None,
         representation: str = "global",
-        lr: float = 3e-4,
-        weight_decay: float = 0.0,
+        optimizer: Any = None,
         input_norm: str = "global",
         std_floor: float = 1e-2,
         autoencoder_config: dict[str, Any] | None = None,
         part: str = "all",
+        **legacy: Any,
     ) -> None:
         super().__init__()
+        optimizer, _ = upgrade_legacy(legacy, optimizer, None, adamw(3e-4), type(self).__name__)
         if input_norm not in INPUT_NORMS:
             raise ValueError(f"input_norm must be one of {INPUT_NORMS}, got {input_norm!r}")
         joints = part_joints(part)
@@ -99,8 +101,7 @@ class EvaluatorModule(L.LightningModule):
         hparams = {
             "autoencoder_config": autoencoder.config,
             "representation": representation,
-            "lr": lr,
-            "weight_decay": weight_decay,
+            "optimizer": optimizer,
             "input_norm": input_norm,
             "std_floor": std_floor,
         }
@@ -212,11 +213,7 @@ class EvaluatorModule(L.LightningModule):
         self.validation_summary = dict(checkpoint.get("validation_summary") or {})
 
     def configure_optimizers(self):
-        return torch.optim.AdamW(
-            self.autoencoder.parameters(),
-            lr=self.hparams.lr,
-            weight_decay=self.hparams.weight_decay,
-        )
+        return configured_optimizers(self.autoencoder.parameters(), self.hparams.optimizer, None)
 
     def local_rot6d_features(self, rot6d: torch.Tensor) -> torch.Tensor:
         """Features ``(T // 16, feature_dim)`` of one whole sequence of the part's local 6D

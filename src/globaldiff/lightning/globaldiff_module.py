@@ -33,11 +33,11 @@ from ..models.blocks import Normalizer
 from ..models.face import FaceTransformer
 from ..models.generator import CONDITION_PARTS, TwoStreamFlowNet
 from ..representation import MOTION_DIM, ROTATION_DIM, MotionRepresentation
+from .optim import adamw, configured_optimizers, upgrade_legacy, warmup_config
 
 __all__ = [
     "COND_DROPS",
     "MOTION_NORMALIZATIONS",
-    "OPTIMIZERS",
     "SAMPLING_KEYS",
     "GlobalDiffModule",
     "check_vae_given",
@@ -49,7 +49,9 @@ MOTION_NORMALIZATIONS = ("none", "channel")
 # How classifier-free guidance drops the condition in training (what it drops is the network's
 # ``droppable``): for a whole batch at once (the official code) or per sample.
 COND_DROPS = ("batch", "sample")
-OPTIMIZERS = {"adamw": torch.optim.AdamW, "adam": torch.optim.Adam}
+# The quickstart's schedule (conf/task/generator.yaml gives the same as _partial_ configs).
+DEFAULT_OPTIMIZER = adamw(2e-4)
+DEFAULT_SCHEDULER = warmup_config(100)
 PRECISIONS = ("32", "bf16", "auto")
 # Settings that change generation but not the weights (GlobalDiffModule.load_for_sampling).
 # (steps and guidance_scale are arguments of every generate call.)
@@ -117,7 +119,11 @@ class GlobalDiffModule(L.LightningModule):
         face_weight: weight of the face MSE in the total loss.
         motion_normalization: ``"none"`` (the official code: the network sees raw 6D and metres)
             or ``"channel"`` (per-channel standardisation with training-split statistics).
-        optimizer: ``"adamw"`` or ``"adam"``; ``warmup_steps=0`` keeps the learning rate constant.
+        optimizer: a ``_partial_`` optimizer config or partial (``None``: AdamW 2e-4, no weight
+            decay); scheduler: likewise for the learning-rate schedule (default: 100 warm-up steps,
+            then constant; ``None``: constant). :mod:`globaldiff.lightning.optim`; checkpoints
+            from before these configs (``lr``, ``weight_decay``, ``optimizer="adamw"``,
+            ``warmup_steps``) load into the same configs.
         smoothing_window / smoothing_polyorder: the Savitzky-Golay filter run on every generated
             window (from frame ``seed_frames - window // 2`` on), followed by re-orthonormalising
             its rotations, before the next seed is taken; window 0 switches both off.
@@ -138,10 +144,8 @@ class GlobalDiffModule(L.LightningModule):
         representation: str = "global",
         flow: FlowMatching | None = None,
         vae_ckpt_path: str | None = None,
-        lr: float = 2e-4,
-        weight_decay: float = 0.0,
-        warmup_steps: int = 100,
-        optimizer: str = "adamw",
+        optimizer: Any = None,
+        scheduler: Any = DEFAULT_SCHEDULER,
         cond_drop_prob: float = 0.1,
         cond_drop: str = "batch",
         guidance_scale: float = 0.0,
@@ -157,8 +161,12 @@ class GlobalDiffModule(L.LightningModule):
         loss_weights: dict[str, Any] | None = None,
         flow_config: dict[str, Any] | None = None,
         audio_config: dict[str, Any] | None = None,
+        **legacy: Any,
     ) -> None:
         super().__init__()
+        optimizer, scheduler = upgrade_legacy(
+            legacy, optimizer, scheduler, DEFAULT_OPTIMIZER, type(self).__name__
+        )
         if network is None and "expression_dim" not in (network_config or {}):
             # A checkpoint from before the official recipe: its weights were trained on normalised
             # frames, without expressions, with all conditions dropped and the old loss terms.
@@ -173,7 +181,6 @@ class GlobalDiffModule(L.LightningModule):
         flow = flow if flow is not None else FlowMatching(**(flow_config or {}))
         _check_choice("motion_normalization", motion_normalization, MOTION_NORMALIZATIONS)
         _check_choice("cond_drop", cond_drop, COND_DROPS)
-        _check_choice("optimizer", optimizer, tuple(OPTIMIZERS))
         _check_choice("join", join, JOINS)
         wanted = network.config.get("expression_dim", 0)
         if wanted and (face is None or face.config["expression_dim"] != wanted):
@@ -191,10 +198,8 @@ class GlobalDiffModule(L.LightningModule):
                 "flow_config": flow.config,
                 "representation": representation,
                 "vae_ckpt_path": vae_ckpt_path,
-                "lr": lr,
-                "weight_decay": weight_decay,
-                "warmup_steps": warmup_steps,
                 "optimizer": optimizer,
+                "scheduler": scheduler,
                 "cond_drop_prob": cond_drop_prob,
                 "cond_drop": cond_drop,
                 "guidance_scale": guidance_scale,
@@ -406,17 +411,7 @@ class GlobalDiffModule(L.LightningModule):
 
     def configure_optimizers(self):
         params = [p for p in self.parameters() if p.requires_grad]
-        optimizer = OPTIMIZERS[self.hparams.get("optimizer", "adamw")](
-            params, lr=self.hparams.lr, weight_decay=self.hparams.weight_decay
-        )
-        warmup = max(1, int(self.hparams.warmup_steps))  # 0 or 1: a constant learning rate
-        scheduler = torch.optim.lr_scheduler.LambdaLR(
-            optimizer, lambda step: min(1.0, (step + 1) / warmup)
-        )
-        return {
-            "optimizer": optimizer,
-            "lr_scheduler": {"scheduler": scheduler, "interval": "step"},
-        }
+        return configured_optimizers(params, self.hparams.optimizer, self.hparams.scheduler)
 
     # ------------------------------------------------------------------ sampling
     def sampling_network(self, precision: str = "32") -> nn.Module:

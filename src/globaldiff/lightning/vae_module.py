@@ -51,6 +51,7 @@ from ..kinematics import Skeleton
 from ..models.blocks import Normalizer
 from ..models.vae import MultiScaleMotionVAE
 from ..representation import MotionRepresentation
+from .optim import adamw, configured_optimizers, upgrade_legacy
 
 __all__ = ["MotionVAEModule"]
 
@@ -61,7 +62,9 @@ class MotionVAEModule(L.LightningModule):
     Args:
         vae: the network; ``None`` builds one from ``vae_config`` (checkpoint reload, configs).
         representation: ``"global"`` or ``"local"``; must match the data's.
-        lr, weight_decay: AdamW settings.
+        optimizer: a ``_partial_`` optimizer config or partial (``None``: AdamW 2e-4);
+            checkpoints with the old ``lr`` / ``weight_decay`` load into the same config
+            (:mod:`globaldiff.lightning.optim`).
         kl_weight: final weight of the KL term; reached linearly over ``kl_warmup_steps``.
         mask_prob: per-frame probability of replacing an input frame by the mask token (training;
             0.8 in the official code).
@@ -76,8 +79,7 @@ class MotionVAEModule(L.LightningModule):
         self,
         vae: MultiScaleMotionVAE | None = None,
         representation: str = "global",
-        lr: float = 2e-4,
-        weight_decay: float = 0.0,
+        optimizer: Any = None,
         kl_weight: float = 1e-4,
         kl_warmup_steps: int = 1000,
         mask_prob: float = 0.8,
@@ -86,8 +88,11 @@ class MotionVAEModule(L.LightningModule):
         velocity_weight: float = 1.0,
         position_weight: float = 1.0,
         vae_config: dict[str, Any] | None = None,
+        **legacy: Any,
     ) -> None:
         super().__init__()
+        optimizer, _ = upgrade_legacy(legacy, optimizer, None, adamw(2e-4), type(self).__name__)
+        legacy.clear()  # upgraded into optimizer; save_hyperparameters would store them again
         if not 0.0 <= mask_prob < 1.0:
             raise ValueError(f"mask_prob must be in [0, 1), got {mask_prob}")
         if input_normalization not in ("none", "channel"):
@@ -103,7 +108,7 @@ class MotionVAEModule(L.LightningModule):
         # save_hyperparameters reads the constructor's local variables when it is called, so the
         # network's full config (defaults included) is what gets saved, never the network itself.
         vae_config = dict(vae.config)
-        self.save_hyperparameters(ignore=["vae"])
+        self.save_hyperparameters(ignore=["vae", "legacy"])
         self.vae = vae
         self.representation = MotionRepresentation(representation)
         self.normalizer = Normalizer(vae.motion_dim)
@@ -249,6 +254,4 @@ class MotionVAEModule(L.LightningModule):
             self.log(f"val/{name}", value, prog_bar=name == "loss", batch_size=size, sync_dist=True)
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
-        return torch.optim.AdamW(
-            self.vae.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay
-        )
+        return configured_optimizers(self.vae.parameters(), self.hparams.optimizer, None)

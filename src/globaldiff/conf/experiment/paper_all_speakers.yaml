@@ -30,9 +30,10 @@ callbacks:
 task:
   evaluate_splits: [test]
   module:
-    optimizer: adam
-    lr: 1.0e-4
-    warmup_steps: 0
+    optimizer:                    # Adam 1e-4, constant (the official schedule)
+      _target_: torch.optim.Adam
+      lr: 1.0e-4
+    scheduler: null
     ema_decay: 0.0
   render_clip: true
 pretrain:

@@ -21,7 +21,7 @@ hydra:
       seed: 1234
       n_startup_trials: 5
     params:
-      task.module.lr: interval(5e-5, 1e-3)
+      task.module.optimizer.lr: interval(5e-5, 1e-3)
       task.module.cond_drop_prob: choice(0.0, 0.1, 0.2)
       loss.anchor: interval(0.0, 2.0)
       loss.angular: interval(0.0, 2.0)

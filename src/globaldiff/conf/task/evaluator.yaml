@@ -18,8 +18,11 @@ early_stopping:
   min_delta: 0.005
 module:
   _target_: globaldiff.lightning.evaluator_module.EvaluatorModule
-  lr: 1.0e-3
-  weight_decay: 0.0
+  optimizer:
+    _target_: torch.optim.AdamW
+    _partial_: true
+    lr: 1.0e-3
+    weight_decay: 0.0
   # global: per-channel mean removed, one scale for all channels, so no channel is weighted by
   # its own (possibly tiny) variance; raw did not train, channel favours near-constant channels
   # (docs/metrics.md: the measurement behind it).

@@ -12,10 +12,15 @@ render_clip: false
 # its switch); the optimiser schedule here is the quickstart's, the paper's is in experiment=paper_*.
 module:
   _target_: globaldiff.lightning.GlobalDiffModule
-  optimizer: adamw
-  lr: 2.0e-4
-  weight_decay: 0.0
-  warmup_steps: 100
+  optimizer:                      # globaldiff.lightning.optim: any torch optimizer, as a partial
+    _target_: torch.optim.AdamW
+    _partial_: true
+    lr: 2.0e-4
+    weight_decay: 0.0
+  scheduler:                      # 100 warm-up steps, then constant; null: constant
+    _target_: globaldiff.lightning.optim.linear_warmup
+    _partial_: true
+    warmup_steps: 100
   cond_drop_prob: 0.1
   cond_drop: batch                # one draw for the whole batch (official); sample: per sample
   guidance_scale: 0.0

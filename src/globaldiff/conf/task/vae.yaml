@@ -6,8 +6,11 @@ data_overrides:
   mirror_prob: 0.5
 module:
   _target_: globaldiff.lightning.vae_module.MotionVAEModule
-  lr: 2.0e-4
-  weight_decay: 0.0
+  optimizer:
+    _target_: torch.optim.AdamW
+    _partial_: true
+    lr: 2.0e-4
+    weight_decay: 0.0
   kl_weight: 1.0e-4
   kl_warmup_steps: 1000
   mask_prob: 0.8           # the official masked VAEs replace 80% of the input frames
