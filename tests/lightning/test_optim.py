@@ -97,3 +97,37 @@ def test_pretrained_keys_keep_the_form_of_the_flat_adamw_settings():
     assert _module_key(adam) == adam  # another optimizer is another key
     warm = {**nested, "scheduler": warmup_config(10)}
     assert _module_key(warm) == warm
+
+
+def test_a_generator_checkpoint_with_the_old_keywords_loads_and_trains_the_same(tmp_path):
+    """The hyper-parameters of checkpoints from before the _partial_ configs (measured on the
+    sweep checkpoints of 2026-12-15): lr, weight_decay, warmup_steps and the optimizer's name."""
+    import lightning as L
+
+    from globaldiff.lightning import GlobalDiffModule
+    from globaldiff.losses import ConstraintLosses
+    from globaldiff.models.generator import TwoStreamFlowNet
+
+    network = TwoStreamFlowNet(audio_dim=5, width=16, depth=1, heads=2, expression_dim=0)
+    module = GlobalDiffModule(network, losses=ConstraintLosses(latent=0))
+    old = {k: v for k, v in module.hparams.items() if k not in ("optimizer", "scheduler")}
+    old |= {"lr": 1e-4, "weight_decay": 0.0, "warmup_steps": 0, "optimizer": "adam"}
+    path = tmp_path / "old.ckpt"
+    torch.save(
+        {
+            "state_dict": module.state_dict(),
+            "hyper_parameters": old,
+            "pytorch-lightning_version": L.__version__,
+        },
+        path,
+    )
+    loaded = GlobalDiffModule.load_from_checkpoint(path, map_location="cpu")
+    assert dict(loaded.hparams.optimizer) == {
+        "_target_": "torch.optim.Adam", "_partial_": True, "lr": 1e-4, "weight_decay": 0.0,
+    }  # fmt: skip
+    assert "lr" not in loaded.hparams and "warmup_steps" not in loaded.hparams
+    built = loaded.configure_optimizers()
+    assert isinstance(built["optimizer"], torch.optim.Adam)
+    assert built["lr_scheduler"]["scheduler"].get_last_lr() == [1e-4]  # warmup 0: constant
+    for name, value in module.state_dict().items():
+        assert torch.equal(loaded.state_dict()[name], value), name

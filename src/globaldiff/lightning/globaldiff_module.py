@@ -190,29 +190,12 @@ class GlobalDiffModule(L.LightningModule):
                 f"branch with expression_dim={wanted} (model.face), or set "
                 "model.generator.expression_dim=0"
             )
-        self.save_hyperparameters(
-            {
-                "network_config": network.config,
-                "face_config": face.config if face is not None else None,
-                "loss_weights": losses.config,
-                "flow_config": flow.config,
-                "representation": representation,
-                "vae_ckpt_path": vae_ckpt_path,
-                "optimizer": optimizer,
-                "scheduler": scheduler,
-                "cond_drop_prob": cond_drop_prob,
-                "cond_drop": cond_drop,
-                "guidance_scale": guidance_scale,
-                "ema_decay": ema_decay,
-                "face_weight": face_weight,
-                "seed_frames": seed_frames,
-                "motion_normalization": motion_normalization,
-                "smoothing_window": smoothing_window,
-                "smoothing_polyorder": smoothing_polyorder,
-                "join": join,
-                "audio_config": audio_config,
-            }
-        )
+        # What reloading needs: the networks, losses and sampler as their configs (never the
+        # objects); save_hyperparameters reads these locals, every other argument as given.
+        network_config, loss_weights, flow_config = network.config, losses.config, flow.config
+        face_config = face.config if face is not None else None
+        legacy.clear()  # upgraded into optimizer and scheduler above
+        self.save_hyperparameters(ignore=["network", "face", "losses", "flow"])
         self.speaker_rest_joints: dict[int, np.ndarray] = {}
         self.network, self.face, self.losses, self.flow = network, face, losses, flow
         self.representation = MotionRepresentation(representation)

@@ -1,14 +1,64 @@
-"""Building blocks shared by the networks: normalisation, positional and time encodings, and the
-adaptive-layer-norm transformer block of the generator."""
+"""Building blocks shared by the networks: the record of their constructor arguments,
+normalisation, positional and time encodings, and the adaptive-layer-norm transformer block of
+the generator."""
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
+from typing import Any
 
 import torch
 from torch import nn
 
-__all__ = ["AdaLNBlock", "Normalizer", "sinusoidal_encoding"]
+__all__ = ["AdaLNBlock", "Normalizer", "RecordsArguments", "sinusoidal_encoding"]
+
+
+def _plain(value: Any) -> Any:
+    """A constructor argument as plain data (a checkpoint's hyper-parameters, a YAML file)."""
+    from omegaconf import DictConfig, ListConfig, OmegaConf
+
+    if isinstance(value, DictConfig | ListConfig):
+        return OmegaConf.to_container(value, resolve=True)
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+class RecordsArguments:
+    """A network that knows how it was built: :attr:`config` is its constructor's arguments,
+    defaults included, as plain data, recorded when the constructor returns. LightningModules
+    save it in their hyper-parameters (``network_config``, ``vae_config``, ...), so a checkpoint
+    rebuilds the same network, and no network lists its arguments a second time by hand."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+        if init is None:
+            return
+        signature = inspect.signature(init)
+        if any(
+            p.kind is p.VAR_POSITIONAL or p.kind is p.VAR_KEYWORD
+            for p in signature.parameters.values()
+        ):
+            raise TypeError(f"{cls.__name__}: a recorded constructor takes named arguments only")
+
+        @functools.wraps(init)
+        def recording_init(self, *args: Any, **kw: Any) -> None:
+            init(self, *args, **kw)
+            if type(self).__init__ is recording_init:  # the built class's own arguments
+                bound = signature.bind(self, *args, **kw)
+                bound.apply_defaults()
+                arguments = list(bound.arguments.items())[1:]  # without self
+                object.__setattr__(self, "_arguments", {k: _plain(v) for k, v in arguments})
+
+        cls.__init__ = recording_init
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The constructor's arguments (a copy): ``type(net)(**net.config)`` builds the same."""
+        return dict(self._arguments)
 
 
 class Normalizer(nn.Module):

@@ -16,6 +16,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from .blocks import RecordsArguments
+
 __all__ = ["EVALUATOR_INPUT_DIM", "ROW_FRAMES", "MotionAutoencoder"]
 
 EVALUATOR_INPUT_DIM = 330
@@ -35,7 +37,7 @@ class _ResidualConv(nn.Module):
         return x + self.body(x)
 
 
-class MotionAutoencoder(nn.Module):
+class MotionAutoencoder(RecordsArguments, nn.Module):
     """``(B, T, 330)`` local 6D (as the evaluator module normalises it) -> features
     ``(B, T // 16, feature_dim)`` -> reconstruction ``(B, T, 330)``; ``T`` a multiple of 16.
 
@@ -47,7 +49,6 @@ class MotionAutoencoder(nn.Module):
         self, input_dim: int = EVALUATOR_INPUT_DIM, width: int = 128, feature_dim: int = 16
     ) -> None:
         super().__init__()
-        self.config = {"input_dim": input_dim, "width": width, "feature_dim": feature_dim}
         self.feature_dim = int(feature_dim)
         self.row_frames = ROW_FRAMES
         layers: list[nn.Module] = [nn.Conv1d(input_dim, width, 3, padding=1), nn.LeakyReLU(0.2)]

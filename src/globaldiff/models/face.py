@@ -5,12 +5,12 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .blocks import sinusoidal_encoding
+from .blocks import RecordsArguments, sinusoidal_encoding
 
 __all__ = ["FaceTransformer"]
 
 
-class FaceTransformer(nn.Module):
+class FaceTransformer(RecordsArguments, nn.Module):
     """``audio (B, T, F)``, ``speaker (B,)`` -> normalised expression coefficients ``(B, T, 100)``.
 
     Deterministic regression (the face is strongly determined by the speech), trained with MSE
@@ -29,16 +29,6 @@ class FaceTransformer(nn.Module):
         max_frames: int = 512,
     ) -> None:
         super().__init__()
-        self.config = {
-            "audio_dim": audio_dim,
-            "num_speakers": num_speakers,
-            "width": width,
-            "depth": depth,
-            "heads": heads,
-            "expression_dim": expression_dim,
-            "dropout": dropout,
-            "max_frames": max_frames,
-        }
         self.audio_proj = nn.Linear(audio_dim, width)
         self.speaker_embedding = nn.Embedding(num_speakers, width)
         self.register_buffer(

@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from ..representation import MOTION_DIM
-from .blocks import AdaLNBlock, sinusoidal_encoding
+from .blocks import AdaLNBlock, RecordsArguments, sinusoidal_encoding
 
 __all__ = ["CONDITION_PARTS", "GeneratorCondition", "TwoStreamFlowNet", "body_hand_split"]
 
@@ -76,7 +76,7 @@ class _Stream(nn.Module):
         return self.output(self.final_norm(h) * (1 + scale) + shift)
 
 
-class TwoStreamFlowNet(nn.Module):
+class TwoStreamFlowNet(RecordsArguments, nn.Module):
     """``x1_hat = f(x_t, t, audio, speaker, seed)``, all motion in normalised space ``(B, T, 333)``.
 
     Args:
@@ -108,17 +108,6 @@ class TwoStreamFlowNet(nn.Module):
             raise ValueError(
                 f"droppable must be a non-empty subset of {CONDITION_PARTS}, got {droppable}"
             )
-        self.config = {
-            "audio_dim": audio_dim,
-            "num_speakers": num_speakers,
-            "width": width,
-            "depth": depth,
-            "heads": heads,
-            "dropout": dropout,
-            "max_frames": max_frames,
-            "expression_dim": expression_dim,
-            "droppable": list(droppable),
-        }
         self.expression_dim, self.droppable = expression_dim, droppable
         self.width, self.max_frames = width, max_frames
         self.audio_proj = nn.Sequential(

@@ -40,7 +40,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from .blocks import sinusoidal_encoding
+from .blocks import RecordsArguments, sinusoidal_encoding
 
 __all__ = ["MultiScaleMotionVAE"]
 
@@ -130,7 +130,7 @@ class TemporalTransformer(nn.Module):
         return self.layers(h).transpose(1, 2)
 
 
-class MultiScaleMotionVAE(nn.Module):
+class MultiScaleMotionVAE(RecordsArguments, nn.Module):
     """Two-scale convolutional-transformer VAE over normalised motion windows.
 
     Args:
@@ -158,14 +158,6 @@ class MultiScaleMotionVAE(nn.Module):
         super().__init__()
         if width % heads:
             raise ValueError(f"width ({width}) must be divisible by heads ({heads})")
-        self.config: dict[str, Any] = {
-            "motion_dim": motion_dim,
-            "width": width,
-            "latent_dim": latent_dim,
-            "depth": depth,
-            "heads": heads,
-            "dropout": dropout,
-        }
         self.motion_dim, self.latent_dim = motion_dim, latent_dim
 
         # Learned replacement of masked input frames (masked-frame training), in normalised space.
