@@ -85,3 +85,14 @@ def test_every_catalog_metric_is_a_key_of_an_evaluation():
         for spec in catalog.METRICS:
             if source.name == "model" or not spec.model_only:
                 assert f"{source.prefix}{spec.key}" in computed, (source.name, spec.key)
+
+
+def test_every_task_config_is_a_catalog_stage_and_builds_through_from_config():
+    from hydra.utils import get_class
+
+    on_disk = sorted(path.stem for path in (CONFIG_DIR / "task").glob("*.yaml"))
+    assert on_disk == sorted(catalog.TASKS)
+    for task in catalog.TASKS:
+        target = OmegaConf.load(CONFIG_DIR / "task" / f"{task}.yaml").get("module", {})
+        target = target.get("_target_") or "globaldiff.lightning.GlobalDiffModule"  # quickstart
+        assert callable(get_class(target).from_config), task

@@ -1,5 +1,5 @@
 """The names every part of the framework agrees on: loss terms, metrics, the sources an evaluation
-scores, and the splits.
+scores, the training stages and the splits.
 
 One list per concept. The losses, the evaluation, the training loop's results, ``conf/loss`` and
 ``globaldiff-report`` all read these, so a new loss term is one :class:`LossTerm` here plus its
@@ -16,11 +16,14 @@ __all__ = [
     "ABLATION_TERMS",
     "BASELINE_SOURCES",
     "EVALUATED_SPLITS",
+    "GENERATOR_TASKS",
     "LOSS_TERMS",
     "LOSS_TERM_NAMES",
     "METRICS",
+    "PRETRAINED_TASKS",
     "SOURCES",
     "SPLITS",
+    "TASKS",
     "LossTerm",
     "MetricSpec",
     "Source",
@@ -122,6 +125,14 @@ def metric(key: str) -> MetricSpec:
         if spec.key == key:
             return spec
     raise KeyError(f"unknown metric {key!r}: choose among {[m.key for m in METRICS]}")
+
+
+# --------------------------------------------------------------------------- stages
+# The training stages (``task=``, one conf/task entry each): the two pretrained artefacts, then
+# the generator, alone or as the quickstart pipeline (pretraining, evaluation and a clip around it).
+PRETRAINED_TASKS = ("vae", "evaluator")
+GENERATOR_TASKS = ("generator", "quickstart")
+TASKS = PRETRAINED_TASKS + GENERATOR_TASKS
 
 
 # --------------------------------------------------------------------------- splits

@@ -26,6 +26,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from .catalog import GENERATOR_TASKS, PRETRAINED_TASKS
 from .config import compose_group
 from .utils.io import atomic_directory
 
@@ -53,6 +54,8 @@ def _task_config(task: str) -> DictConfig:
 def pretrained_key(cfg: DictConfig, task: str, part: str | None = None) -> dict:
     """What determines the ``task`` (``"vae"`` or ``"evaluator"``) checkpoint for ``cfg``;
     ``part`` (``"body"``, ``"hands"``) for a part evaluator."""
+    if task not in PRETRAINED_TASKS:
+        raise ValueError(f"{task!r} is not a pretrained stage: choose among {PRETRAINED_TASKS}")
     data = OmegaConf.to_container(cfg.data, resolve=True)
     data = {k: v for k, v in data.items() if k not in _DATA_IGNORED}
     task_cfg = _task_config(task)
@@ -186,7 +189,7 @@ def resolve_part_evaluators(cfg: DictConfig, train_fn: TrainFn | None = None) ->
 def resolve_auto_checkpoints(cfg: DictConfig, train_fn: TrainFn | None = None) -> None:
     """Replace ``vae_ckpt_path=auto`` / ``evaluator_ckpt_path=auto`` in ``cfg`` by real paths
     (``null`` where the job does not need one), building what is missing with ``train_fn``."""
-    needs_vae = cfg.task.name in ("generator", "quickstart") and float(cfg.loss.latent) > 0
+    needs_vae = cfg.task.name in GENERATOR_TASKS and float(cfg.loss.latent) > 0
     callbacks = cfg.get("callbacks") or {}
     needs_evaluator = bool(cfg.task.get("evaluate_splits")) or "evaluation" in callbacks
     with open_dict(cfg):

@@ -17,45 +17,31 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from .catalog import GENERATOR_TASKS
 from .config import CONFIG_DIR, load_config
 
 log = logging.getLogger(__name__)
 
 __all__ = ["CONFIG_DIR", "GENERATOR_TASKS", "build_module", "load_config", "train"]
 
-# Tasks that train the generator; quickstart adds pretraining, evaluation and a clip around it.
-GENERATOR_TASKS = ("generator", "quickstart")
-
 
 def build_module(cfg: DictConfig, audio_dim: int):
-    """The LightningModule of ``cfg.task`` with its networks and losses instantiated from the config."""
-    from hydra.utils import instantiate
+    """The LightningModule of ``cfg.task``: the class its ``task.module._target_`` names builds
+    itself from the composed config (``from_config``: its networks from ``cfg.model``, its losses
+    from ``cfg.loss``, ...); ``audio_dim`` is the audio encoder's feature width, which only the
+    run knows. A new stage is a module class with ``from_config`` and a ``conf/task`` entry."""
+    from hydra.utils import get_class
 
-    kind = cfg.representation.kind
-    if cfg.task.name in GENERATOR_TASKS:
-        from .lightning import check_vae_given
-
-        check_vae_given(cfg.loss.latent, cfg.vae_ckpt_path)
-        network = instantiate(cfg.model.generator, audio_dim=audio_dim)
-        face = instantiate(cfg.model.face, audio_dim=audio_dim) if cfg.model.get("face") else None
-        module = instantiate(
-            cfg.task.module, network=network, face=face, losses=instantiate(cfg.loss),
-            representation=kind, vae_ckpt_path=cfg.vae_ckpt_path, seed_frames=cfg.data.seed_frames,
-        )  # fmt: skip
-        # Set after instantiate, which would otherwise build the encoder from its _target_. Saved
-        # in the checkpoint, so generation from a speech file computes the training features.
-        module.hparams.audio_config = OmegaConf.to_container(cfg.audio, resolve=True)
-        return module
-    if cfg.task.name == "vae":
-        return instantiate(cfg.task.module, vae=instantiate(cfg.model.vae), representation=kind)
-    if cfg.task.name == "evaluator":
-        from .lightning.evaluator_module import evaluator_input_dim
-
-        # A part evaluator (module.part=body|hands) reads that group's joints only.
-        input_dim = evaluator_input_dim(cfg.task.module.get("part", "all"))
-        autoencoder = instantiate(cfg.model.evaluator, input_dim=input_dim)
-        return instantiate(cfg.task.module, autoencoder=autoencoder, representation=kind)
-    raise ValueError(f"unknown task {cfg.task.name!r}: choose task=generator, vae or evaluator")
+    target = cfg.task.module.get("_target_")
+    if not target:
+        raise ValueError(f"task {cfg.task.get('name')!r} has no module._target_ (conf/task)")
+    module_class = get_class(target)
+    if not hasattr(module_class, "from_config"):
+        raise TypeError(
+            f"{target} (task.module._target_) has no from_config(cfg, audio_dim) classmethod: "
+            "give it one that builds the module from the composed config"
+        )
+    return module_class.from_config(cfg, audio_dim=audio_dim)
 
 
 def _print_config(cfg: DictConfig) -> None:
@@ -153,7 +139,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     }
     finish_job()  # the process group ends here; what follows runs on rank 0 alone
     results: dict[str, dict[str, float]] = {}
-    if is_rank_zero and cfg.task.name in GENERATOR_TASKS:
+    # A generator stage that evaluates or renders after training (conf/task/quickstart.yaml).
+    if is_rank_zero and (cfg.task.get("evaluate_splits") or cfg.task.get("render_clip")):
         generator = module
         scored = _scored_checkpoint(cfg, best, last)
         if scored:

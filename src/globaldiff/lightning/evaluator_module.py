@@ -120,6 +120,18 @@ class EvaluatorModule(L.LightningModule):
         self.register_buffer("data_variance", torch.ones(input_dim))
         self.validation_summary: dict[str, float] = {}
 
+    @classmethod
+    def from_config(cls, cfg: Any, audio_dim: int | None = None) -> EvaluatorModule:
+        """The evaluator stage of a composed config: ``task.module`` over ``model.evaluator``,
+        sized for the joints of ``task.module.part`` (all, body or hands; it reads no audio)."""
+        from hydra.utils import instantiate
+
+        input_dim = evaluator_input_dim(cfg.task.module.get("part", "all"))
+        autoencoder = instantiate(cfg.model.evaluator, input_dim=input_dim)
+        return instantiate(
+            cfg.task.module, autoencoder=autoencoder, representation=cfg.representation.kind
+        )
+
     @property
     def feature_dim(self) -> int:
         return self.autoencoder.feature_dim

@@ -209,6 +209,26 @@ class GlobalDiffModule(L.LightningModule):
         check_vae_given(losses.weights["latent"], vae_ckpt_path)
 
     @classmethod
+    def from_config(cls, cfg: Any, audio_dim: int) -> GlobalDiffModule:
+        """The generator of a composed training config: ``task.module`` with the networks of
+        ``model.generator`` / ``model.face``, the losses of ``loss`` and the representation."""
+        from hydra.utils import instantiate
+        from omegaconf import OmegaConf
+
+        check_vae_given(cfg.loss.latent, cfg.vae_ckpt_path)
+        network = instantiate(cfg.model.generator, audio_dim=audio_dim)
+        face = instantiate(cfg.model.face, audio_dim=audio_dim) if cfg.model.get("face") else None
+        module = instantiate(
+            cfg.task.module, network=network, face=face, losses=instantiate(cfg.loss),
+            representation=cfg.representation.kind, vae_ckpt_path=cfg.vae_ckpt_path,
+            seed_frames=cfg.data.seed_frames,
+        )  # fmt: skip
+        # Set after instantiate, which would otherwise build the encoder from its _target_. Saved
+        # in the checkpoint, so generation from a speech file computes the training features.
+        module.hparams.audio_config = OmegaConf.to_container(cfg.audio, resolve=True)
+        return module
+
+    @classmethod
     def load_for_sampling(
         cls, path: str | Path, sampling: dict[str, Any] | None = None, **kwargs: Any
     ) -> GlobalDiffModule:

@@ -114,6 +114,16 @@ class MotionVAEModule(L.LightningModule):
         self.normalizer = Normalizer(vae.motion_dim)
         self._frozen = False
 
+    @classmethod
+    def from_config(cls, cfg: Any, audio_dim: int | None = None) -> MotionVAEModule:
+        """The VAE stage of a composed config: ``task.module`` over ``model.vae``, in the
+        config's representation (it reads no audio)."""
+        from hydra.utils import instantiate
+
+        return instantiate(
+            cfg.task.module, vae=instantiate(cfg.model.vae), representation=cfg.representation.kind
+        )
+
     # ------------------------------------------------------------------ setup
     def setup(self, stage: str) -> None:
         datamodule = getattr(self.trainer, "datamodule", None) if self._trainer else None
