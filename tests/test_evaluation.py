@@ -392,3 +392,32 @@ def test_part_evaluator_of_another_part_is_refused(checkpoints):
         )
     with pytest.raises(ValueError, match="resolved by globaldiff-train"):
         MetricSettings(part_evaluators={"hands": "auto"})
+
+
+def test_one_scorer_gives_every_entry_point_the_same_numbers(tmp_path, checkpoints):
+    """globaldiff-eval (a Trainer over EvaluationRun) and the evaluation after training (one
+    process) go through the same GeneratorScorer: the same numbers on the same split and seed,
+    and scoring again with the reused, reset metrics changes nothing."""
+    from hydra.utils import instantiate
+
+    from globaldiff.cli.eval import evaluate
+    from globaldiff.evaluation import MetricSettings
+    from globaldiff.lightning import GlobalDiffModule
+    from globaldiff.lightning.evaluation import GeneratorScorer, load_evaluator
+
+    cfg = _eval_config(tmp_path, checkpoints, ["split=val", "seed=3"])
+    by_cli = evaluate(cfg)
+    generator = GlobalDiffModule.load_for_sampling(checkpoints["generator"], map_location="cpu")
+    data = instantiate(cfg.data, representation="global", audio=instantiate(cfg.audio))
+    data.setup("test")
+    scorer = GeneratorScorer.for_data(
+        load_evaluator(checkpoints["evaluator"]), MetricSettings.from_config(cfg.metrics), data,
+        generator.representation,
+    )  # fmt: skip
+    first = scorer.score(generator, data.recordings("val"), seed=3, steps=2)
+    again = scorer.score(generator, data.recordings("val"), seed=3, steps=2)
+    for key in ("fgd", "beat_align", "diversity", "jitter", "face_mse", "gt_fgd", "mean_pose_fgd"):
+        assert first[key] == pytest.approx(by_cli[key], rel=1e-6), key
+        assert again[key] == first[key], key
+        assert again[f"{key}_ci"] == first[f"{key}_ci"], key
+    assert scorer.provenance()["mean_speed"] == by_cli["mean_speed"] == "training split"

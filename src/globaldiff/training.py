@@ -254,8 +254,9 @@ def _evaluate_after_training(
     ``results.md``."""
     import json
 
-    from .evaluation import MetricSettings, resolve_mean_speed
-    from .lightning.evaluation import evaluate_split, load_evaluator
+    from .catalog import LOSS_TERM_NAMES
+    from .evaluation import MetricSettings
+    from .lightning.evaluation import GeneratorScorer, load_evaluator
     from .report import print_results, results_markdown
     from .utils.io import atomic_output
 
@@ -264,22 +265,17 @@ def _evaluate_after_training(
             "task.evaluate_splits needs the FGD evaluator: set evaluator_ckpt_path=auto (the "
             "default) or a checkpoint of globaldiff-train task=evaluator"
         )
-    evaluator = load_evaluator(cfg.evaluator_ckpt_path)
-    settings = MetricSettings.from_config(cfg.get("metrics"))
-    mean_speed, speed_source = resolve_mean_speed(
-        settings.mean_speed, data, generator.representation
-    )
+    scorer = GeneratorScorer.for_data(
+        load_evaluator(cfg.evaluator_ckpt_path), MetricSettings.from_config(cfg.get("metrics")),
+        data, generator.representation,
+    )  # fmt: skip
     results = {}
     for split in cfg.task.evaluate_splits:
         if split not in data.cache.splits:
             log.warning("no %s split in this data: not evaluated", split)
             continue
-        results[split] = evaluate_split(
-            generator, evaluator, data.recordings(split), mean_speed, settings, seed=cfg.seed
-        )
+        results[split] = scorer.score(generator, data.recordings(split), seed=cfg.seed)
         print_results({**results[split], "split": split})
-    from .catalog import LOSS_TERM_NAMES
-
     ablation = cfg.get("ablation") or {}
     record = {
         "task": cfg.task.name,
@@ -293,10 +289,7 @@ def _evaluate_after_training(
         "checkpoint": checkpoint,
         "training": training or {},
         "evaluator": str(cfg.evaluator_ckpt_path),
-        "evaluator_validation": evaluator.validation_summary,
-        "part_evaluators": dict(settings.part_evaluators),
-        "protocol": settings.protocol,
-        "mean_speed": speed_source,
+        **scorer.provenance(),
         "splits": results,
     }
     with atomic_output(run_dir / "results.json") as tmp:

@@ -102,8 +102,8 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     import lightning as L
     from hydra.utils import instantiate
 
-    from ..evaluation import MetricSettings, resolve_mean_speed, score_motion_files
-    from ..lightning.evaluation import load_evaluator, mean_pose_frame
+    from ..evaluation import MetricSettings, score_motion_files
+    from ..lightning.evaluation import GeneratorScorer, load_evaluator, mean_pose_frame
     from ..representation import MotionRepresentation
     from ..utils.io import atomic_output
 
@@ -129,22 +129,17 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     data.prepare_data()
     data.setup("test")
     recordings = data.recordings(cfg.split)[: cfg.max_sequences]
-    settings = MetricSettings.from_config(cfg.metrics)
-    mean_speed, speed_source = resolve_mean_speed(settings.mean_speed, data, representation)
+    scorer = GeneratorScorer.for_data(
+        evaluator, MetricSettings.from_config(cfg.metrics), data, representation
+    )
     out_path = Path(cfg.run_dir) / "metrics.json"
-    extra = {
-        "split": cfg.split,
-        "evaluator": evaluator_path,
-        "evaluator_validation": None if evaluator is None else evaluator.validation_summary,
-        "part_evaluators": dict(settings.part_evaluators),
-        "mean_speed": speed_source,
-    }
+    extra = {"split": cfg.split, "evaluator": evaluator_path, **scorer.provenance()}
     if generator is not None:
         from ..lightning.evaluation import EvaluationRun
 
         run = EvaluationRun(
-            generator, evaluator, recordings, out_path, mean_speed, settings, seed=cfg.seed,
-            steps=cfg.steps, precision=str(cfg.precision),
+            generator, scorer, recordings, out_path, seed=cfg.seed, steps=cfg.steps,
+            precision=str(cfg.precision),
             extra={
                 **extra, "ckpt_path": str(cfg.ckpt_path), "precision": str(cfg.precision),
                 "sampling": {
@@ -174,7 +169,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     if data.cache.meta.get("stats_split", "train") == "train":
         baselines.append("mean_pose")
         mean_pose = mean_pose_frame(data.stats["motion_mean"])
-    evaluation = settings.build(evaluator, mean_speed, baselines=baselines)
+    evaluation = scorer.settings.build(evaluator, scorer.mean_speed, baselines=baselines)
     scored = score_motion_files(
         cfg.pred_dir, recordings, representation, evaluation, mean_pose,
         min_coverage=float(cfg.min_coverage),

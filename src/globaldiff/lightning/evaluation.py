@@ -26,6 +26,7 @@ from .globaldiff_module import GlobalDiffModule
 __all__ = [
     "EvaluationCallback",
     "EvaluationRun",
+    "GeneratorScorer",
     "evaluate_recordings",
     "evaluate_split",
     "load_evaluator",
@@ -80,6 +81,93 @@ def evaluate_recordings(
         evaluation.update(recording, representation, predictions, waveform=waveform, key=index)
 
 
+class GeneratorScorer:
+    """The one way a generator is scored on whole recordings, whoever asks: the evaluation after
+    training, :class:`EvaluationCallback` and ``globaldiff-eval`` (:class:`EvaluationRun`).
+
+    It fixes, once, what every evaluation of a run shares: the ``metrics`` settings, the FGD
+    evaluator (and the part evaluators the settings name), and BeatAlign's per-joint normaliser
+    (:func:`~globaldiff.evaluation.resolve_mean_speed`, with its source). The metrics
+    (:class:`~globaldiff.evaluation.MotionEvaluation`: one set per source, the model and the
+    baselines) are built once and reset for each evaluation.
+    """
+
+    def __init__(
+        self,
+        evaluator: EvaluatorModule | None,
+        mean_speed: np.ndarray,
+        settings: MetricSettings | None = None,
+        mean_speed_source: str = "given",
+    ) -> None:
+        self.evaluator, self.mean_speed = evaluator, mean_speed
+        self.settings = settings or MetricSettings()
+        self.mean_speed_source = mean_speed_source
+        self._built: dict[bool, MotionEvaluation] = {}
+
+    @classmethod
+    def for_data(
+        cls, evaluator: EvaluatorModule | None, settings: MetricSettings, data, representation
+    ) -> GeneratorScorer:
+        """With the normaliser that ``settings.mean_speed`` gives for ``data`` (a data module)."""
+        mean_speed, source = resolve_mean_speed(settings.mean_speed, data, representation)
+        return cls(evaluator, mean_speed, settings, source)
+
+    def metrics(self, generator: GlobalDiffModule) -> MotionEvaluation:
+        """The metrics for ``generator`` (with the face metrics when it has a face branch), reset."""
+        with_face = generator.face is not None
+        if with_face not in self._built:
+            self._built[with_face] = self.settings.build(
+                self.evaluator, self.mean_speed, with_face=with_face
+            )
+        evaluation = self._built[with_face]
+        evaluation.reset()
+        return evaluation
+
+    def update(
+        self,
+        evaluation: MotionEvaluation,
+        generator: GlobalDiffModule,
+        recordings: list[dict[str, Any]],
+        indices: list[int],
+        seed: int = 0,
+        steps: int | None = None,
+        precision: str = "32",
+    ) -> None:
+        """Generate recordings ``indices`` and add them, with every baseline, to ``evaluation``."""
+        evaluate_recordings(
+            generator, recordings, evaluation, indices, mean_pose_frame(generator.motion_norm.mean),
+            seed, steps, precision,
+        )  # fmt: skip
+
+    def score(
+        self,
+        generator: GlobalDiffModule,
+        recordings: list[dict[str, Any]],
+        seed: int = 0,
+        steps: int | None = None,
+        precision: str = "32",
+        intervals: bool = True,
+        indices: list[int] | None = None,
+    ) -> dict[str, Any]:
+        """Every metric of the model and its baselines over ``recordings`` (those of ``indices``
+        in this process; all by default), with intervals when ``intervals``."""
+        evaluation = self.metrics(generator)
+        indices = list(range(len(recordings))) if indices is None else indices
+        self.update(evaluation, generator, recordings, indices, seed, steps, precision)
+        return evaluation.compute(intervals=intervals)
+
+    def provenance(self) -> dict[str, Any]:
+        """What the numbers were measured with, for ``results.json`` and ``metrics.json``."""
+        return {
+            "evaluator_validation": (
+                None if self.evaluator is None else self.evaluator.validation_summary
+            ),
+            "part_evaluators": dict(self.settings.part_evaluators),
+            "protocol": self.settings.protocol,
+            "mean_speed": self.mean_speed_source,
+        }
+
+
 def evaluate_split(
     generator: GlobalDiffModule,
     evaluator: EvaluatorModule | None,
@@ -92,14 +180,9 @@ def evaluate_split(
     intervals: bool = True,
 ) -> dict[str, Any]:
     """Every metric (with its interval) of the model and its baselines over whole ``recordings``,
-    in this process alone (no Trainer, no process group): what a job reports after training."""
-    settings = settings or MetricSettings()
-    evaluation = settings.build(evaluator, mean_speed, with_face=generator.face is not None)
-    evaluate_recordings(
-        generator, recordings, evaluation, list(range(len(recordings))),
-        mean_pose_frame(generator.motion_norm.mean), seed, steps, precision,
-    )  # fmt: skip
-    return evaluation.compute(intervals=intervals)
+    in this process alone (no Trainer, no process group): :meth:`GeneratorScorer.score`."""
+    scorer = GeneratorScorer(evaluator, mean_speed, settings)
+    return scorer.score(generator, recordings, seed, steps, precision, intervals)
 
 
 class EvaluationCallback(L.Callback):
@@ -129,25 +212,21 @@ class EvaluationCallback(L.Callback):
         self.every_n_epochs, self.max_sequences = every_n_epochs, max_sequences
         self.steps, self.precision = steps, precision
         self.settings = MetricSettings.from_config(metrics)
-        self.mean_speed: np.ndarray | None = None
-        self.mean_speed_source: str | None = None
+        self.scorer: GeneratorScorer | None = None  # on first use: it needs the data module
 
     def _run(self, trainer: L.Trainer, module: GlobalDiffModule, split: str) -> None:
         datamodule = trainer.datamodule
-        if self.mean_speed is None:
-            self.mean_speed, self.mean_speed_source = resolve_mean_speed(
-                self.settings.mean_speed, datamodule, module.representation
+        if self.scorer is None:
+            self.scorer = GeneratorScorer.for_data(
+                self.evaluator, self.settings, datamodule, module.representation
             )
         recordings = datamodule.recordings(split)[: self.max_sequences]
         rank, world = trainer.global_rank, trainer.world_size
-        evaluation = self.settings.build(
-            self.evaluator, self.mean_speed, with_face=module.face is not None
-        )
-        evaluate_recordings(
-            module, recordings, evaluation, list(range(rank, len(recordings), world)),
-            mean_pose_frame(module.motion_norm.mean), steps=self.steps, precision=self.precision,
+        results = self.scorer.score(
+            module, recordings, steps=self.steps, precision=self.precision, intervals=False,
+            indices=list(range(rank, len(recordings), world)),
         )  # fmt: skip
-        for key, value in evaluation.compute(intervals=False).items():
+        for key, value in results.items():
             if isinstance(value, int | float) and not isinstance(value, bool):
                 module.log(f"{split}/{key}", float(value), rank_zero_only=False, sync_dist=False)
 
@@ -182,11 +261,9 @@ class EvaluationRun(L.LightningModule):
     def __init__(
         self,
         generator: GlobalDiffModule,
-        evaluator: EvaluatorModule | None,
+        scorer: GeneratorScorer,
         recordings: list[dict[str, Any]],
         out_path: str | Path,
-        mean_speed: np.ndarray,
-        settings: MetricSettings | None = None,
         seed: int = 0,
         steps: int | None = None,
         precision: str = "32",
@@ -194,14 +271,11 @@ class EvaluationRun(L.LightningModule):
     ) -> None:
         super().__init__()
         self.generator = generator.eval()
-        self.evaluator = evaluator
+        self.scorer = scorer
         self.recordings, self.out_path = recordings, Path(out_path)
         self.seed, self.steps, self.precision = seed, steps, precision
         self.extra = dict(extra or {})
-        settings = settings or MetricSettings()
-        self.evaluation = settings.build(
-            evaluator, mean_speed, with_face=generator.face is not None
-        )
+        self.evaluation = scorer.metrics(generator)
         self.results: dict[str, Any] = {}
 
     def test_dataloader(self) -> DataLoader:
@@ -214,9 +288,8 @@ class EvaluationRun(L.LightningModule):
         )
 
     def test_step(self, batch: list[int], batch_idx: int) -> None:
-        evaluate_recordings(
-            self.generator, self.recordings, self.evaluation, batch,
-            mean_pose_frame(self.generator.motion_norm.mean), self.seed, self.steps,
+        self.scorer.update(
+            self.evaluation, self.generator, self.recordings, batch, self.seed, self.steps,
             self.precision,
         )  # fmt: skip
 
