@@ -204,6 +204,8 @@ def test_missing_job_and_split_fallback_are_noted(multirun):
     (multirun / "10" / ".hydra").mkdir(parents=True)
     (multirun / "10" / ".hydra" / "overrides.yaml").write_text("- seed=2\n")
     paper_job(multirun / "11", "global", 2, splits=("val",))
+    # an evaluation run inside a finished job (benchmarks/ablation_parts.py) is part of that job
+    (multirun / "11" / "eval" / ".hydra").mkdir(parents=True)
     report = build_report(multirun)
     assert report.missing == [multirun / "10"]
     markdown = report.markdown()

@@ -218,7 +218,9 @@ def collect_results(multirun_dir: str | Path) -> tuple[list[dict[str, Any]], lis
       folder holding the file (a :class:`~pathlib.Path`); sorted by job dir, ``2/`` before
       ``10/``.
     - ``missing``: the job folders (those with a ``.hydra/`` folder) that hold no
-      ``results.json`` at or below them: failed or unfinished jobs, sorted likewise.
+      ``results.json`` at or below them, and sit in no folder that does (a job's own sub-runs,
+      such as an evaluation run inside it, are part of it): failed or unfinished jobs, sorted
+      likewise.
 
     Raises ``FileNotFoundError`` when ``multirun_dir`` is not a folder or holds no
     ``results.json`` at all, and ``ValueError`` naming the file when one is not valid JSON, not
@@ -248,7 +250,12 @@ def collect_results(multirun_dir: str | Path) -> tuple[list[dict[str, Any]], lis
         data["job_dir"] = path.parent
         results.append(data)
     done = [p.parent for p in files]
-    missing = [job for job in job_dirs if not any(d == job or job in d.parents for d in done)]
+    # A job's own sub-runs (an evaluation run inside its folder) are part of that job.
+    missing = [
+        job
+        for job in job_dirs
+        if not any(d == job or job in d.parents or d in job.parents for d in done)
+    ]
     return results, missing
 
 
