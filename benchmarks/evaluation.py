@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> dict:
             t.numel() * t.element_size()
             if hasattr(t, "numel")
             else sum(x.numel() * x.element_size() for x in t)
-            for t in evaluation.sources["model"].fgd.metric_state.values()
+            for t in evaluation.sources["model"]["fgd"].metric_state.values()
         )
 
         trainer = L.Trainer(

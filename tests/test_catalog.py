@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 from omegaconf import OmegaConf
+from torchmetrics import MetricCollection
 
 from globaldiff import catalog, report
 from globaldiff.config import CONFIG_DIR
@@ -81,6 +82,16 @@ def test_every_catalog_metric_is_a_key_of_an_evaluation():
             onsets=np.array([0.5, 1.5, 3.0]), key=key,
         )  # fmt: skip
     computed = evaluation.compute(intervals=False)
+    # one metric set, cloned per source with the source's prefix
+    for source in catalog.SOURCES:
+        collection = evaluation.sources[source.name]
+        assert isinstance(collection, MetricCollection) and collection.prefix == (
+            source.prefix or None
+        )
+        names = {k.removeprefix(source.prefix) for k in collection.keys()}  # noqa: SIM118 (prefixed)
+        expected = {m.key for m in catalog.METRICS if not m.model_only}
+        assert names - {"face"} == expected, source.name
+    assert "face" in evaluation.sources["model"] and "face" not in evaluation.sources["mean_pose"]
     for source in catalog.SOURCES:
         for spec in catalog.METRICS:
             if source.name == "model" or not spec.model_only:

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
+from torchmetrics import Metric, MetricCollection, SumMetric
 
 from .catalog import BASELINE_SOURCES, METRICS, SOURCES
 from .kinematics import Skeleton
@@ -65,6 +66,7 @@ __all__ = [
     "random_clip",
     "resolve_mean_speed",
     "score_motion_files",
+    "source_metrics",
     "training_mean_speed",
 ]
 
@@ -163,26 +165,29 @@ def resolve_mean_speed(
 
 
 # --------------------------------------------------------------------------- the metrics
-class _SourceMetrics(nn.Module):
-    def __init__(
-        self,
-        feature_dim: int | None,
-        beat_kwargs: dict[str, Any],
-        fps: float,
-        block_seconds: float,
-        part_dims: dict[str, int] | None = None,
-    ) -> None:
-        super().__init__()
-        blocks = {"fps": fps, "block_seconds": block_seconds}
-        self.fgd = FrechetGestureDistance(feature_dim, **blocks) if feature_dim else None
-        self.part_fgd = nn.ModuleDict(
-            {part: FrechetGestureDistance(dim, **blocks) for part, dim in (part_dims or {}).items()}
-        )
-        self.beat_align = BeatAlign(**beat_kwargs, **blocks)
-        self.diversity = L1Diversity(**blocks)
-        self.jitter = Jitter(ALL_JOINTS, **blocks)
-        self.fingertip_jitter = Jitter(FINGERTIPS, **blocks)
-        self.face = FaceErrors(**blocks)
+def source_metrics(
+    feature_dim: int | None,
+    beat_kwargs: dict[str, Any],
+    fps: float,
+    block_seconds: float,
+    part_dims: dict[str, int] | None = None,
+) -> MetricCollection:
+    """The metrics every source is scored with, keyed as in :data:`globaldiff.catalog.METRICS`:
+    ``fgd`` (with an evaluator), ``fgd_<part>`` per part evaluator, ``beat_align``,
+    ``diversity``, ``jitter`` and ``fingertip_jitter``. :class:`MotionEvaluation` clones it once
+    per source with the source's prefix (``gt_``, ``random_clip_``, ``mean_pose_``)."""
+    blocks = {"fps": fps, "block_seconds": block_seconds}
+    metrics: dict[str, Metric] = {}
+    if feature_dim:
+        metrics["fgd"] = FrechetGestureDistance(feature_dim, **blocks)
+    for part, dim in (part_dims or {}).items():
+        metrics[f"fgd_{part}"] = FrechetGestureDistance(dim, **blocks)
+    metrics["beat_align"] = BeatAlign(**beat_kwargs, **blocks)
+    metrics["diversity"] = L1Diversity(**blocks)
+    metrics["jitter"] = Jitter(ALL_JOINTS, **blocks)
+    metrics["fingertip_jitter"] = Jitter(FINGERTIPS, **blocks)
+    # No compute groups: metrics with equal states (the two jitters) must never share them.
+    return MetricCollection(metrics, compute_groups=False)
 
 
 class MotionEvaluation(nn.Module):
@@ -234,19 +239,19 @@ class MotionEvaluation(nn.Module):
         beat_kwargs = {"mean_speed": mean_speed, "protocol": protocol}
         self.part_features = {part: fn for part, (fn, _) in (part_features or {}).items()}
         part_dims = {part: int(dim) for part, (_, dim) in (part_features or {}).items()}
+        metrics = source_metrics(feature_dim, beat_kwargs, fps, block_seconds, part_dims)
         self.sources = nn.ModuleDict(
-            {
-                name: _SourceMetrics(feature_dim, beat_kwargs, fps, block_seconds, part_dims)
-                for name in ("model", *baselines)
-            }
+            {name: metrics.clone(prefix=SOURCE_PREFIXES[name]) for name in ("model", *baselines)}
         )
-        from torchmetrics import SumMetric
-
+        if with_face:  # the face branch's errors, for the model alone
+            self.sources["model"].add_metrics(
+                {"face": FaceErrors(fps=fps, block_seconds=block_seconds)}
+            )
         self.num_sequences, self.num_frames = SumMetric(), SumMetric()
 
     @property
     def beat_align(self) -> BeatAlign:
-        return self.sources["model"].beat_align
+        return self.sources["model"]["beat_align"]
 
     def _fgd_update(
         self, metric: FrechetGestureDistance, rows: torch.Tensor, real: bool, key: int, frames: int
@@ -300,28 +305,24 @@ class MotionEvaluation(nn.Module):
         for name, (frames, representation, expressions) in predictions.items():
             metrics = self.sources[name]
             body, world = positions(frames, representation)
-            if metrics.fgd is not None:
-                self._fgd_update(metrics.fgd, true_features, True, key, total)
+            if "fgd" in metrics:
+                self._fgd_update(metrics["fgd"], true_features, True, key, total)
                 self._fgd_update(
-                    metrics.fgd, self.features(frames, representation), False, key, total
+                    metrics["fgd"], self.features(frames, representation), False, key, total
                 )
             for part, fn in self.part_features.items():
-                self._fgd_update(metrics.part_fgd[part], true_parts[part], True, key, total)
-                self._fgd_update(
-                    metrics.part_fgd[part], fn(frames, representation), False, key, total
-                )
-            metrics.beat_align.update(body, onsets=onsets, key=key)
-            metrics.diversity.update(body, key=key)
-            metrics.jitter.update(world, key=key)
-            metrics.fingertip_jitter.update(world, key=key)
+                fgd = metrics[f"fgd_{part}"]
+                self._fgd_update(fgd, true_parts[part], True, key, total)
+                self._fgd_update(fgd, fn(frames, representation), False, key, total)
+            self._motion_update(metrics, body, world, onsets, key)
             if expressions is not None and name == "model" and self.with_face:
-                self._face_update(metrics.face, recording, truth_representation, frames,
+                self._face_update(metrics["face"], recording, truth_representation, frames,
                                   representation, expressions, key)  # fmt: skip
         if "ground_truth" in self.sources:
             gt = self.sources["ground_truth"]
             body, world = positions(truth, truth_representation)
-            halves = [(gt.fgd, true_features)] if gt.fgd is not None else []
-            halves += [(gt.part_fgd[part], true_parts[part]) for part in self.part_features]
+            halves = [(gt["fgd"], true_features)] if "fgd" in gt else []
+            halves += [(gt[f"fgd_{part}"], true_parts[part]) for part in self.part_features]
             for metric, rows in halves:
                 # The ground truth's first half of each recording against its second.
                 half = len(rows) // 2
@@ -330,10 +331,16 @@ class MotionEvaluation(nn.Module):
                               frames=starts[:half], num_frames=total)  # fmt: skip
                 metric.update(rows[half:], real=False, key=key,
                               frames=starts[half:], num_frames=total)  # fmt: skip
-            gt.beat_align.update(body, onsets=onsets, key=key)
-            gt.diversity.update(body, key=key)
-            gt.jitter.update(world, key=key)
-            gt.fingertip_jitter.update(world, key=key)
+            self._motion_update(gt, body, world, onsets, key)
+
+    @staticmethod
+    def _motion_update(metrics: MetricCollection, body, world, onsets, key: int) -> None:
+        """The metrics of positions: BeatAlign and diversity on body-relative ones (as the BEAT2
+        evaluation), the jitters on world ones."""
+        metrics["beat_align"].update(body, onsets=onsets, key=key)
+        metrics["diversity"].update(body, key=key)
+        metrics["jitter"].update(world, key=key)
+        metrics["fingertip_jitter"].update(world, key=key)
 
     def _skeleton(self, recording: dict[str, Any]) -> Skeleton:
         """The recording's body: SMPL-X's rest joints for its own betas when a body model is given
@@ -379,27 +386,25 @@ class MotionEvaluation(nn.Module):
 
         for name, metrics in self.sources.items():
             prefix = SOURCE_PREFIXES[name]
-            if metrics.fgd is None:
+            if "fgd" not in metrics:  # no evaluator: FGD is reported as missing, not left out
                 out[f"{prefix}fgd"] = None
                 if intervals:
                     out[f"{prefix}fgd_ci"] = None
-            else:
-                put_metric(f"{prefix}fgd", metrics.fgd)
-            for part, metric in metrics.part_fgd.items():
-                put_metric(f"{prefix}fgd_{part}", metric)
-            for key in METRIC_KEYS[1:]:
-                put_metric(f"{prefix}{key}", getattr(metrics, key))
-            if name == "model" and self.with_face:
-                values = metrics.face.compute()
-                cis = metrics.face.intervals(self.interval) if intervals else {}
+            for key, metric in metrics.items(keep_base=True, copy_state=False):
+                if key == "face":
+                    continue
+                put_metric(f"{prefix}{key}", metric)
+            if "face" in metrics:
+                values = metrics["face"].compute()
+                cis = metrics["face"].intervals(self.interval) if intervals else {}
                 for key, value in values.items():
                     put(f"{prefix}{key}", float(value), lambda k=key, c=cis: c.get(k))
         model = self.sources["model"]
-        out["fgd_rows"] = None if model.fgd is None else model.fgd.row_count()["fake"]
+        out["fgd_rows"] = model["fgd"].row_count()["fake"] if "fgd" in model else None
         out["num_sequences"] = int(self.num_sequences.compute())
         out["num_frames"] = int(self.num_frames.compute())
         out["protocol"] = self.protocol
-        blocks = len(model.diversity.block_table())
+        blocks = len(model["diversity"].block_table())
         out["interval"] = {
             "method": self.interval.method,
             "fgd_method": "jackknife",
