@@ -143,10 +143,17 @@ def pretrained_checkpoint(
 def _pretraining_config(
     cfg: DictConfig, task: str, run_dir: Path, part: str | None = None
 ) -> DictConfig:
-    """``cfg`` with the ``task`` stage (of ``part``), one device, CSV logging and default
-    callbacks."""
+    """``cfg`` with the ``task`` stage (of ``part``), the settings of ``pretrain.job`` (one
+    device, no test, ...), CSV logging, the default callbacks and ``pretrain.<task>``'s length."""
+    job = cfg.pretrain.get("job")
+    if job is None:
+        raise ValueError(
+            "the pretrain config has no 'job' node (the settings of every pretraining job): "
+            "copy it from globaldiff/conf/pretrain/default.yaml into your config tree"
+        )
     sub = cfg.copy()
     with open_dict(sub):
+        sub.merge_with(job)
         sub.task = _task_config(task)
         if part not in (None, "all"):
             sub.task.module.part = part
@@ -154,23 +161,11 @@ def _pretraining_config(
         sub.seed = int(cfg.pretrain.seed)
         sub.callbacks = compose_group("callbacks", "default")
         sub.logger = compose_group("logger", "csv")
-        sub.trainer.devices = 1
-        sub.trainer.num_nodes = 1
-        sub.trainer.strategy = "auto"
-        sub.trainer.fast_dev_run = False
-        sub.trainer.overfit_batches = 0.0
-        sub.trainer.val_check_interval = None
-        sub.trainer.max_steps = -1
         for name, value in cfg.pretrain[task].items():
             sub.trainer[name] = value
         steps, every = sub.trainer.get("max_steps", -1), sub.trainer.get("val_check_interval")
         if isinstance(every, int) and steps and steps > 0 and every > steps:
             sub.trainer.val_check_interval = int(steps)  # validate (and checkpoint) at least once
-        sub.test = False
-        sub.print_config = False
-        sub.ckpt_path = None
-        sub.vae_ckpt_path = None
-        sub.evaluator_ckpt_path = None
     return sub
 
 
