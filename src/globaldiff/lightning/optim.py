@@ -29,7 +29,6 @@ import torch
 
 __all__ = [
     "LEGACY_OPTIMIZERS",
-    "OptimizerConfigMixin",
     "adamw",
     "as_config",
     "configured_optimizers",
@@ -150,16 +149,3 @@ def configured_optimizers(
         "optimizer": built,
         "lr_scheduler": {"scheduler": instantiate_partial(scheduler)(built), "interval": "step"},
     }
-
-
-class OptimizerConfigMixin:
-    """``configure_optimizers`` from ``hparams.optimizer`` / ``hparams.scheduler`` over the
-    parameters :meth:`optimized_parameters` gives (all trainable ones by default)."""
-
-    def optimized_parameters(self) -> list[torch.nn.Parameter]:
-        return [p for p in self.parameters() if p.requires_grad]
-
-    def configure_optimizers(self):
-        return configured_optimizers(
-            self.optimized_parameters(), self.hparams.optimizer, self.hparams.get("scheduler")
-        )
