@@ -55,3 +55,49 @@ def test_a_pretraining_job_is_one_device_whatever_the_job_that_asks(tmp_path):
         del cfg.pretrain.job
     with pytest.raises(ValueError, match="no 'job' node"):
         _pretraining_config(cfg, "vae", tmp_path / "stage")
+
+
+def _fake_run(run_dir, cfg, finished: bool, checkpoint: bool = True):
+    """A run directory as training leaves it: its start record, a last.ckpt, a finished.json."""
+    import json
+
+    from globaldiff.training import FINISHED_FILE, JOB_FILE, _fingerprint
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / JOB_FILE).write_text(json.dumps({"config": _fingerprint(cfg)}))
+    if checkpoint:
+        (run_dir / "checkpoints").mkdir(exist_ok=True)
+        (run_dir / "checkpoints" / "last.ckpt").write_bytes(b"")
+    if finished:
+        record = {"config": _fingerprint(cfg), "result": {"metrics": {}}}
+        (run_dir / FINISHED_FILE).write_text(json.dumps(record))
+
+
+@pytest.mark.parametrize("finished", [True, False])
+def test_a_run_folder_of_another_model_is_never_resumed_as_this_job(tmp_path, finished):
+    """ckpt_path=last in a folder whose training started with another row (here: the local
+    representation, as a sweep rerun with other override lists numbers its jobs) is refused,
+    naming what differs; a longer schedule or another batch size resumes it."""
+    from globaldiff.training import _fingerprint, _finished_result
+
+    run_dir = tmp_path / "job"
+    base = ["ckpt_path=last", "loss.latent=0"]
+    started = compose_config(tmp_path, [*base, "representation=local"])
+    _fake_run(run_dir, started, finished)
+    other = compose_config(tmp_path, base)
+    with pytest.raises(ValueError, match=r"differs in representation\.kind.*same override lists"):
+        _finished_result(other, run_dir, _fingerprint(other))
+    longer = compose_config(
+        tmp_path, [*base, "representation=local", "trainer.max_steps=99", "data.batch_size=3"]
+    )
+    assert _finished_result(longer, run_dir, _fingerprint(longer)) is None  # resumes
+    assert not (run_dir / "finished.json").exists()  # no longer counts as finished
+
+
+def test_without_a_checkpoint_nothing_is_resumed_so_nothing_is_refused(tmp_path):
+    from globaldiff.training import _fingerprint, _finished_result
+
+    run_dir = tmp_path / "job"
+    _fake_run(run_dir, compose_config(tmp_path, ["ckpt_path=last", "seed=1"]), False, False)
+    other = compose_config(tmp_path, ["ckpt_path=last", "seed=2"])
+    assert _finished_result(other, run_dir, _fingerprint(other)) is None

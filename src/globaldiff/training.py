@@ -103,6 +103,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
         callbacks.append(EarlyStopping(monitor=cfg.task.monitor, mode="min", **stopping))
     resume = _resume_path(cfg, run_dir)
+    _record_job(run_dir, fingerprint, fresh=resume is None)
     loggers = [instantiate(c) for c in (cfg.get("logger") or {}).values() if c is not None]
     # Before anything is logged: continue the killed run's CSV, TensorBoard and wandb records.
     prepare_resume(loggers, checkpoint_step(resume) if resume else None)
@@ -204,6 +205,7 @@ def _finished_result(cfg: DictConfig, run_dir: Path, fingerprint: str) -> dict[s
     import json
 
     path = run_dir / FINISHED_FILE
+    resumable = (run_dir / "checkpoints" / "last.ckpt").is_file()  # what ckpt_path=last resumes
     if cfg.get("ckpt_path") == "last" and path.is_file():
         try:
             record = json.loads(path.read_text())
@@ -216,12 +218,87 @@ def _finished_result(cfg: DictConfig, run_dir: Path, fingerprint: str) -> dict[s
                 path.name,
             )
             return record["result"]
+        if resumable:
+            _check_same_model(run_dir, fingerprint, record.get("config"), path)
         log.info("%s was finished with another config: training resumes", run_dir)
+    if cfg.get("ckpt_path") == "last" and resumable:
+        job = run_dir / JOB_FILE
+        if job.is_file():
+            try:
+                started = json.loads(job.read_text()).get("config")
+            except json.JSONDecodeError:
+                started = None
+            _check_same_model(run_dir, fingerprint, started, job)
     from .distributed import rank_zero
 
     if rank_zero():
         path.unlink(missing_ok=True)
     return None
+
+
+# What makes a run directory's checkpoint the model of one job. A rerun with ckpt_path=last may
+# change anything else (a longer schedule, evaluation, logging, batch size) and resume it; a change
+# here (another row, seed or corpus: e.g. a sweep rerun with other override lists, which numbers
+# its jobs differently) would resume one config's weights as another's, so it is refused.
+IDENTITY_KEYS = ("seed", "representation", "model", "loss", "data", "audio", "ablation")
+TASK_IDENTITY_KEYS = ("name", "module", "data_overrides")
+# Data settings that do not change what is learnt (as in globaldiff.pretrained's keys).
+_DATA_NOT_IDENTITY = ("batch_size", "eval_batch_size", "num_workers", "progress", "cache_dir")
+JOB_FILE = "job.json"  # the config a run directory's training started with (ckpt_path=last)
+
+
+def _identity(fingerprint: str) -> dict[str, Any]:
+    import json
+
+    values = json.loads(fingerprint)
+    identity = {key: values.get(key) for key in IDENTITY_KEYS}
+    if isinstance(identity["data"], dict):
+        identity["data"] = {
+            k: v for k, v in identity["data"].items() if k not in _DATA_NOT_IDENTITY
+        }
+    task = values.get("task") or {}
+    identity["task"] = {key: task.get(key) for key in TASK_IDENTITY_KEYS}
+    return identity
+
+
+def _changed(old: Any, new: Any, prefix: str = "") -> list[str]:
+    """The dotted keys whose values differ between two nested dicts."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        keys = sorted(set(old) | set(new))
+        return [c for k in keys for c in _changed(old.get(k), new.get(k), f"{prefix}{k}.")]
+    return [] if old == new else [prefix.rstrip(".")]
+
+
+def _check_same_model(run_dir: Path, fingerprint: str, stored: str | None, source: Path) -> None:
+    """Refuse to resume ``run_dir`` as this job when its training started with another model
+    identity (:data:`IDENTITY_KEYS`) than ``fingerprint``'s."""
+    if not stored:
+        return
+    changed = _changed(_identity(stored), _identity(fingerprint))
+    if changed:
+        shown = ", ".join(changed[:6]) + (
+            f" and {len(changed) - 6} more" if len(changed) > 6 else ""
+        )
+        raise ValueError(
+            f"{run_dir} holds the training of another config ({source.name} differs in {shown}): "
+            "resuming it with ckpt_path=last would continue that model as this job. Rerun a sweep "
+            "with the same override lists as before (Hydra numbers its jobs by them), give this "
+            f"run another hydra.sweep.dir / hydra.run.dir, or delete {run_dir} to train it there"
+        )
+
+
+def _record_job(run_dir: Path, fingerprint: str, fresh: bool) -> None:
+    """Write the config this run directory's training starts with (rank 0): on a fresh start;
+    a resumed run keeps the record of the start it continues."""
+    import json
+
+    from .distributed import rank_zero
+    from .utils.io import atomic_output
+
+    path = run_dir / JOB_FILE
+    if rank_zero() and (fresh or not path.is_file()):
+        with atomic_output(path) as tmp:
+            tmp.write_text(json.dumps({"config": fingerprint}))
 
 
 def _write_finished(
