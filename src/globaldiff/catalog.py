@@ -15,6 +15,7 @@ from dataclasses import dataclass
 __all__ = [
     "ABLATION_TERMS",
     "BASELINE_SOURCES",
+    "DATA_NOT_LEARNT",
     "EVALUATED_SPLITS",
     "GENERATOR_TASKS",
     "LOSS_TERMS",
@@ -133,6 +134,11 @@ def metric(key: str) -> MetricSpec:
 PRETRAINED_TASKS = ("vae", "evaluator")
 GENERATOR_TASKS = ("generator", "quickstart")
 TASKS = PRETRAINED_TASKS + GENERATOR_TASKS
+
+
+# Data settings that change how fast, not what, a model learns: left out of the pretrained
+# artefacts' keys and of what identifies a run's model on resume.
+DATA_NOT_LEARNT = ("batch_size", "eval_batch_size", "num_workers", "progress", "cache_dir")
 
 
 # --------------------------------------------------------------------------- splits

@@ -26,7 +26,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from .catalog import GENERATOR_TASKS, PRETRAINED_TASKS
+from .catalog import DATA_NOT_LEARNT, GENERATOR_TASKS, PRETRAINED_TASKS
 from .config import compose_group
 from .utils.io import atomic_directory
 
@@ -38,9 +38,6 @@ __all__ = [
     "resolve_auto_checkpoints",
     "resolve_part_evaluators",
 ]
-
-# Data settings that change what a model learns; batch sizes, workers and progress bars do not.
-_DATA_IGNORED = ("batch_size", "eval_batch_size", "num_workers", "progress", "cache_dir")
 
 
 # The function that trains a composed config and returns its result (``last_ckpt`` among it).
@@ -57,7 +54,7 @@ def pretrained_key(cfg: DictConfig, task: str, part: str | None = None) -> dict:
     if task not in PRETRAINED_TASKS:
         raise ValueError(f"{task!r} is not a pretrained stage: choose among {PRETRAINED_TASKS}")
     data = OmegaConf.to_container(cfg.data, resolve=True)
-    data = {k: v for k, v in data.items() if k not in _DATA_IGNORED}
+    data = {k: v for k, v in data.items() if k not in DATA_NOT_LEARNT}
     task_cfg = _task_config(task)
     overrides = task_cfg.get("data_overrides")
     overrides = OmegaConf.to_container(overrides, resolve=True) if overrides else {}

@@ -17,7 +17,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from .catalog import GENERATOR_TASKS
+from .catalog import DATA_NOT_LEARNT, GENERATOR_TASKS
 from .config import CONFIG_DIR, load_config
 
 log = logging.getLogger(__name__)
@@ -242,8 +242,6 @@ def _finished_result(cfg: DictConfig, run_dir: Path, fingerprint: str) -> dict[s
 # its jobs differently) would resume one config's weights as another's, so it is refused.
 IDENTITY_KEYS = ("seed", "representation", "model", "loss", "data", "audio", "ablation")
 TASK_IDENTITY_KEYS = ("name", "module", "data_overrides")
-# Data settings that do not change what is learnt (as in globaldiff.pretrained's keys).
-_DATA_NOT_IDENTITY = ("batch_size", "eval_batch_size", "num_workers", "progress", "cache_dir")
 JOB_FILE = "job.json"  # the config a run directory's training started with (ckpt_path=last)
 
 
@@ -253,9 +251,7 @@ def _identity(fingerprint: str) -> dict[str, Any]:
     values = json.loads(fingerprint)
     identity = {key: values.get(key) for key in IDENTITY_KEYS}
     if isinstance(identity["data"], dict):
-        identity["data"] = {
-            k: v for k, v in identity["data"].items() if k not in _DATA_NOT_IDENTITY
-        }
+        identity["data"] = {k: v for k, v in identity["data"].items() if k not in DATA_NOT_LEARNT}
     task = values.get("task") or {}
     identity["task"] = {key: task.get(key) for key in TASK_IDENTITY_KEYS}
     return identity
