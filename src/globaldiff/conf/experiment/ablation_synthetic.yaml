@@ -6,7 +6,7 @@
 # with ckpt_path=last resumes its killed job and skips its finished ones (docs/resume.md):
 #   globaldiff-train -m experiment=ablation_synthetic +ablation=local,global_lj_ls_lm seed=0,1,2 ckpt_path=last
 #   globaldiff-report outputs/multirun/ablation_synthetic
-# About 30-45 min a job on 2 CPU cores (an estimate from the rates in docs/results/ablation_length.md).
+# About 35-65 min a job on 2 CPU cores (measured: docs/results/ablation_synthetic.md, which holds the table).
 defaults:
   - override /task: quickstart
   - override /data: synthetic
@@ -17,7 +17,8 @@ task:
   render_clip: false
   # Score the model after all 4000 steps, as docs/results/ablation_length.md measured it: the
   # best checkpoint on val/loss is an early one (step 490 for local seed 0, measured), which
-  # would make every row a ~500-step model whatever the schedule (docs/results/ablation_synthetic.md).
+  # would make every row a ~500-step model whatever the schedule, and one such checkpoint had a
+  # reversed head (docs/results/ablation_synthetic.md).
   evaluate_checkpoint: last
 trainer:
   max_steps: 4000
