@@ -19,7 +19,6 @@ import importlib
 import importlib.util
 import json
 import math
-import os
 import platform
 import sys
 import time
@@ -33,6 +32,7 @@ from rich.console import Console
 from rich.table import Table
 
 from globaldiff.utils.io import atomic_output
+from globaldiff.utils.machine import describe_machine, machine_info
 
 BENCH_DIR = Path(__file__).resolve().parent
 NAMES = ("kinematics", "training", "data", "angular", "streaming", "evaluation", "generate_cli")
@@ -125,21 +125,8 @@ def _configure(device: str) -> None:
 
 
 def machine(device: str) -> dict:
-    info = {
-        "processor": platform.processor(),
-        "machine": platform.machine(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "cpu_count": os.cpu_count(),
-        "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
-        "device": device,
-    }
-    if hasattr(os, "sched_getaffinity"):  # the cores this process may use, e.g. in a container
-        info["usable_cpus"] = len(os.sched_getaffinity(0))
-    if device == "cuda":
-        info["cuda_device"] = torch.cuda.get_device_name()
-    return info
+    """globaldiff.utils.machine's record (CPU model, threads, vector unit) plus the platform."""
+    return {**machine_info(), "platform": platform.platform(), "device": device}
 
 
 # ---------------------------------------------------------------------- headline figures
@@ -394,7 +381,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     print()
     mode = "quick (smoke sizes, not real figures)" if args.quick else "full"
-    print_table(rows, f"GlobalDiff benchmarks, {mode}, {args.device}")
+    print_table(rows, f"GlobalDiff benchmarks, {mode}, {args.device}, on {describe_machine()}")
     with atomic_output(args.json) as tmp:
         tmp.write_text(json.dumps(output, indent=2, default=str))
     print(f"figures written to {args.json}")

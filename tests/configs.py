@@ -13,6 +13,7 @@ FAST = [
     "trainer.max_steps=4",
     "trainer.max_epochs=1",
     "trainer.val_check_interval=4",
+    "trainer.check_val_every_n_epoch=1",
     "+trainer.limit_val_batches=1",
     "trainer.log_every_n_steps=1",
     "data.batch_size=8",

@@ -143,3 +143,34 @@ def test_geodesic_and_seed_terms_follow_the_official_definitions():
     torch.testing.assert_close(got["geodesic"], distance(noisy, target))
     torch.testing.assert_close(got["seed"], distance(noisy[:, :8], target[:, :8]))
     torch.testing.assert_close(got["loss"], 1e-3 * got["geodesic"] + 0.1 * got["seed"])
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+def test_structure_terms_equal_their_direct_formulas_values_and_gradients(kind):
+    """The residual forms (anchors of the differences, one product for the two angular matrices,
+    one set of per-frame geodesic errors) give what the direct formulas give, gradients too."""
+    import torch.nn.functional as F
+
+    from globaldiff.kinematics import angular_matrix
+
+    rep, target, rest = _motion(kind)
+    noisy = (target + 0.05 * torch.randn_like(target)).requires_grad_(True)
+    off = dict(simple=0, position=0, anchor=0, angular=0, latent=0, geodesic=0, seed=0)
+    pred_geo, true_geo = MotionGeometry(noisy, rest, rep), MotionGeometry(target, rest, rep)
+    direct = {
+        "angular": F.l1_loss(pred_geo.angular, true_geo.angular),
+        "anchor": F.smooth_l1_loss(pred_geo.anchors, true_geo.anchors, beta=0.02),
+    }
+    torch.testing.assert_close(
+        pred_geo.angular,
+        angular_matrix(pred_geo.skeleton.bone_directions(pred_geo.global_rotations)),
+    )
+    for term, weights in (
+        ("angular", {**off, "angular": 1}),
+        ("anchor", {**off, "anchor": 1, "merge_anchors": False}),
+    ):
+        got = _call(ConstraintLosses(**weights), rep, noisy, target, rest)[term]
+        torch.testing.assert_close(got, direct[term])
+        (grad_got,) = torch.autograd.grad(got, noisy)
+        (grad_direct,) = torch.autograd.grad(direct[term], noisy, retain_graph=True)
+        torch.testing.assert_close(grad_got, grad_direct, rtol=1e-4, atol=1e-7)

@@ -20,7 +20,7 @@ jobs:
           cache: pip
       - name: Install CPU torch
         # PyPI's default Linux torch wheel is a multi-GB CUDA build; CI needs the CPU one.
-        run: python -m pip install "torch>=2.3,<2.14" --index-url https://download.pytorch.org/whl/cpu
+        run: python -m pip install "torch>=2.4,<2.14" --index-url https://download.pytorch.org/whl/cpu
       - name: Install
         run: python -m pip install -e ".[dev]" && python -m pip check
       - name: Lint

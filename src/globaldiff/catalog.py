@@ -29,6 +29,7 @@ __all__ = [
     "MetricSpec",
     "Source",
     "metric",
+    "trained_model_name",
 ]
 
 
@@ -134,6 +135,16 @@ def metric(key: str) -> MetricSpec:
 PRETRAINED_TASKS = ("vae", "evaluator")
 GENERATOR_TASKS = ("generator", "quickstart")
 TASKS = PRETRAINED_TASKS + GENERATOR_TASKS
+
+
+def trained_model_name(task: str, part: str | None = None) -> str:
+    """What the console's stage lines call the model a ``task`` trains: ``generator``, ``VAE``,
+    ``FGD evaluator``, or for a part evaluator (``part``: ``body``, ``hands``) ``hands evaluator``."""
+    if task in GENERATOR_TASKS:
+        return "generator"
+    if task == "evaluator":
+        return "FGD evaluator" if part in (None, "all") else f"{part} evaluator"
+    return {"vae": "VAE"}.get(task, task)
 
 
 # Data settings that change how fast, not what, a model learns: left out of the pretrained

@@ -34,7 +34,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .catalog import LOSS_TERM_NAMES, LOSS_TERMS
-from .kinematics import Skeleton, angular_matrix, geodesic_angle
+from .kinematics import Skeleton, angular_matrix, angular_matrix_difference, geodesic_angle
 from .representation import MotionRepresentation
 
 __all__ = [
@@ -97,10 +97,27 @@ class MotionGeometry:
             self.global_rotations, self.positions, self.anchor_distance
         )
 
+    def anchor_residuals(self, target: MotionGeometry) -> torch.Tensor:
+        """``self.anchors - target.anchors``, ``(B, T, 55, 6, 3)``, without building either.
+
+        Anchors are linear in (rotation, position), so their difference is the anchors of the
+        differences: one tensor of 330 points per frame instead of three.
+        """
+        return self.skeleton.virtual_anchors(
+            self.global_rotations - target.global_rotations,
+            self.positions - target.positions,
+            self.anchor_distance,
+        )
+
+    @cached_property
+    def bone_directions(self) -> torch.Tensor:
+        """``(B, T, 54, 3)`` unit bone directions."""
+        return self.skeleton.bone_directions(self.global_rotations)
+
     @cached_property
     def angular(self) -> torch.Tensor:
         """``(B, T, 54, 54)`` bone-pair cosines."""
-        return angular_matrix(self.skeleton.bone_directions(self.global_rotations))
+        return angular_matrix(self.bone_directions)
 
 
 class SimpleLoss(nn.Module):
@@ -111,16 +128,26 @@ class SimpleLoss(nn.Module):
         return F.mse_loss(pred, target)
 
 
+def _smooth_l1(residual: torch.Tensor, beta: float) -> torch.Tensor:
+    """``F.smooth_l1_loss(p, q)`` given ``p - q``."""
+    return F.smooth_l1_loss(residual, residual.new_zeros(()).expand_as(residual), beta=beta)
+
+
 def _smooth_l1_with_dynamics(
-    p: torch.Tensor, q: torch.Tensor, beta: float, derivative_weight: float
+    residual: torch.Tensor, beta: float, derivative_weight: float
 ) -> torch.Tensor:
-    """Smooth-L1 of points ``(B, T, N, 3)`` plus ``derivative_weight`` x that of their first and
-    second time differences."""
-    loss = F.smooth_l1_loss(p, q, beta=beta)
-    if p.shape[1] > 2 and derivative_weight:
-        velocity = F.smooth_l1_loss(p.diff(dim=1), q.diff(dim=1), beta=beta)
-        acceleration = F.smooth_l1_loss(p.diff(n=2, dim=1), q.diff(n=2, dim=1), beta=beta)
-        loss = loss + derivative_weight * (velocity + acceleration)
+    """Smooth-L1 of point residuals ``p - q`` ``(B, T, N, 3)`` plus ``derivative_weight`` x that
+    of their first and second time differences.
+
+    Time differences are linear, so the velocity and acceleration residuals are those of the
+    position residual: the ground truth's derivatives are never formed.
+    """
+    loss = _smooth_l1(residual, beta)
+    if residual.shape[1] > 2 and derivative_weight:
+        velocity = residual.diff(dim=1)
+        loss = loss + derivative_weight * (
+            _smooth_l1(velocity, beta) + _smooth_l1(velocity.diff(dim=1), beta)
+        )
     return loss
 
 
@@ -137,15 +164,15 @@ class PositionLoss(nn.Module):
 
     def forward(self, pred: MotionGeometry, target: MotionGeometry) -> torch.Tensor:
         return _smooth_l1_with_dynamics(
-            pred.positions, target.positions, self.beta, self.derivative_weight
+            pred.positions - target.positions, self.beta, self.derivative_weight
         )
 
     def parts(
         self, pred: MotionGeometry, target: MotionGeometry
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``(joints, anchors)``: the term over the 55 joints and over their 330 anchors."""
-        p, q = pred.anchors.flatten(-3, -2), target.anchors.flatten(-3, -2)  # (B, T, 330, 3)
-        anchors = _smooth_l1_with_dynamics(p, q, self.beta, self.derivative_weight)
+        residuals = pred.anchor_residuals(target).flatten(-3, -2)  # (B, T, 330, 3)
+        anchors = _smooth_l1_with_dynamics(residuals, self.beta, self.derivative_weight)
         return self(pred, target), anchors
 
     @staticmethod
@@ -172,7 +199,7 @@ class AnchorLoss(nn.Module):
         self.beta = beta
 
     def forward(self, pred: MotionGeometry, target: MotionGeometry) -> torch.Tensor:
-        return F.smooth_l1_loss(pred.anchors, target.anchors, beta=self.beta)
+        return _smooth_l1(pred.anchor_residuals(target), self.beta)
 
 
 class GeodesicLoss(nn.Module):
@@ -183,20 +210,33 @@ class GeodesicLoss(nn.Module):
     def forward(
         self, pred: MotionGeometry, target: MotionGeometry, frames: int | None = None
     ) -> torch.Tensor:
-        cut = slice(None, frames)
-        angle = geodesic_angle(pred.rotations[:, cut], target.rotations[:, cut])
-        translation = F.l1_loss(
-            pred.representation.split(pred.frames)[1][:, cut],
-            target.representation.split(target.frames)[1][:, cut],
-        )
-        return angle.mean() + translation
+        return self.reduce(self.frame_errors(pred, target), frames)
+
+    @staticmethod
+    def frame_errors(
+        pred: MotionGeometry, target: MotionGeometry
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per frame: rotation angles ``(B, T, 55)`` and absolute translation errors ``(B, T, 3)``
+        (computed once when both this term and the seed term are on)."""
+        angles = geodesic_angle(pred.rotations, target.rotations)
+        translation = (
+            pred.representation.split(pred.frames)[1]
+            - target.representation.split(target.frames)[1]
+        ).abs()
+        return angles, translation
+
+    @staticmethod
+    def reduce(errors: tuple[torch.Tensor, torch.Tensor], frames: int | None) -> torch.Tensor:
+        """The term over the first ``frames`` frames of :meth:`frame_errors` (all for ``None``)."""
+        angles, translation = errors
+        return angles[:, :frames].mean() + translation[:, :frames].mean()
 
 
 class AngularMatrixLoss(nn.Module):
     """L_s: the skeleton-structure constraint, L1 between the 54 x 54 bone-pair cosine matrices."""
 
     def forward(self, pred: MotionGeometry, target: MotionGeometry) -> torch.Tensor:
-        return F.l1_loss(pred.angular, target.angular)
+        return angular_matrix_difference(pred.bone_directions, target.bone_directions).abs().mean()
 
 
 class LatentLoss(nn.Module):
@@ -329,7 +369,7 @@ class ConstraintLosses(nn.Module):
             terms["simple"] = self.simple_loss(pred, target)
         if merged:
             joints, anchors = self.position_loss.parts(
-                pred_geo, _materialised(target_geo, "anchors")
+                pred_geo, _materialised(target_geo, "positions", "global_rotations")
             )
             terms["position"] = PositionLoss.merged(joints, anchors, 1.0, weights["anchor"])
             contribution["position"] = PositionLoss.merged(
@@ -340,17 +380,21 @@ class ConstraintLosses(nn.Module):
         elif "position" in on:
             terms["position"] = self.position_loss(pred_geo, _materialised(target_geo, "positions"))
         if "anchor" in on and not self.merge_anchors:
-            terms["anchor"] = self.anchor_loss(pred_geo, _materialised(target_geo, "anchors"))
+            terms["anchor"] = self.anchor_loss(
+                pred_geo, _materialised(target_geo, "positions", "global_rotations")
+            )
         if "angular" in on:
-            terms["angular"] = self.angular_loss(pred_geo, _materialised(target_geo, "angular"))
+            terms["angular"] = self.angular_loss(
+                pred_geo, _materialised(target_geo, "bone_directions")
+            )
         if "latent" in on:
             terms["latent"] = self.latent_loss(pred_raw, target_raw)
-        if "geodesic" in on:
-            terms["geodesic"] = self.geodesic_loss(pred_geo, _materialised(target_geo, "rotations"))
-        if "seed" in on:
-            terms["seed"] = self.seed_loss(
-                pred_geo, _materialised(target_geo, "rotations"), seed_frames
-            )
+        if on & {"geodesic", "seed"}:  # one set of per-frame errors serves both terms
+            errors = GeodesicLoss.frame_errors(pred_geo, _materialised(target_geo, "rotations"))
+            if "geodesic" in on:
+                terms["geodesic"] = GeodesicLoss.reduce(errors, None)
+            if "seed" in on:
+                terms["seed"] = GeodesicLoss.reduce(errors, seed_frames)
         total = sum(
             contribution[name] if name in contribution else weights[name] * value
             for name, value in terms.items()
@@ -358,8 +402,9 @@ class ConstraintLosses(nn.Module):
         return {"loss": total, **terms}
 
 
-def _materialised(geometry: MotionGeometry, attribute: str) -> MotionGeometry:
-    """Compute a ground-truth quantity without building a graph (it needs no gradient)."""
+def _materialised(geometry: MotionGeometry, *attributes: str) -> MotionGeometry:
+    """Compute ground-truth quantities without building a graph (they need no gradient)."""
     with torch.no_grad():
-        getattr(geometry, attribute)
+        for attribute in attributes:
+            getattr(geometry, attribute)
     return geometry

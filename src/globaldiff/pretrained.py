@@ -26,8 +26,9 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from .catalog import DATA_NOT_LEARNT, GENERATOR_TASKS, PRETRAINED_TASKS
+from .catalog import DATA_NOT_LEARNT, GENERATOR_TASKS, PRETRAINED_TASKS, trained_model_name
 from .config import compose_group
+from .utils.console import stage
 from .utils.io import atomic_directory
 
 log = logging.getLogger(__name__)
@@ -167,8 +168,11 @@ def pretrained_checkpoint(
                 f"the pretrained {name} is not cached at {folder}; pass train_fn "
                 "(globaldiff.training.train) to build it"
             )
-        log.info("pretraining the %s once for every job that shares it: %s", name, folder)
-        with atomic_directory(folder) as staging:
+        with (
+            stage(f"pretraining the {trained_model_name(task, part)} (once)"),
+            atomic_directory(folder) as staging,
+        ):
+            log.info("pretraining the %s once for every job that shares it: %s", name, folder)
             sub = _pretraining_config(cfg, task, staging, part)
             result = train_fn(sub)
             if not result["last_ckpt"]:

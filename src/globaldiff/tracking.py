@@ -10,6 +10,8 @@ resumes from a checkpoint at optimizer step ``step``:
   of the update that reached optimizer step ``s`` is ``s - 1``, so those are exactly the rows the
   checkpoint covers) and the resumed run appends after them: one continuous, monotone file. The
   killed run's rows past the checkpoint are dropped, since the resumed run logs those steps again.
+  A fresh run (no resume) in a run directory that has a ``metrics.csv`` starts a new one and
+  keeps the previous run's as ``metrics.1.csv`` (Lightning deletes it).
 - TensorBoard: the resumed run writes a new event file into the same folder with
   ``purge_step=step``; TensorBoard then hides the older events at or past ``step``.
 - wandb: the run id is kept in ``<run_dir>/wandb/run_id.json`` and the resumed job continues that
@@ -86,7 +88,14 @@ def read_metrics_rows(path: str | Path) -> tuple[list[str], list[dict[str, str]]
 
 class _ContinuingWriter(ExperimentWriter):
     """Lightning's CSV writer, which keeps the rows of ``metrics.csv`` below ``resume_step`` and
-    appends after them (Lightning's own deletes the file)."""
+    appends after them, and on a fresh run keeps a previous run's file under another name
+    (Lightning's own deletes the file in both cases).
+
+    Lightning's check warns "exists and is not empty. Previous log files ... will be deleted"
+    whenever the log folder holds any file. Here the log folder is the run directory itself
+    (``conf/logger/csv.yaml``: no name, no version), which Hydra has filled (``.hydra/``, the
+    job's log) before training starts, so it warned on every fresh run while the only file it
+    deletes is ``metrics.csv``. This check looks at ``metrics.csv`` alone."""
 
     def __init__(self, log_dir: str, resume_step: int | None) -> None:
         self._resume_step = resume_step
@@ -94,10 +103,16 @@ class _ContinuingWriter(ExperimentWriter):
 
     def _check_log_dir_exists(self) -> None:
         path = Path(self.metrics_file_path)
-        if self._resume_step is None or not path.is_file():
-            return (
-                super()._check_log_dir_exists()
-            )  # a fresh run replaces the file, as Lightning does
+        if not path.is_file():
+            return  # nothing to continue or replace
+        if self._resume_step is None:  # a new history, beside the previous run's
+            kept = _unused_name(path)
+            path.rename(kept)
+            log.warning(
+                "a fresh run (no ckpt_path) in %s, which has a previous run's %s: kept as %s",
+                path.parent, path.name, kept.name,
+            )  # fmt: skip
+            return
         header, rows = read_metrics_rows(path)
         kept = [row for row in rows if _row_step(row) < self._resume_step]
         with atomic_output(path) as tmp, tmp.open("w", newline="") as file:
@@ -113,6 +128,14 @@ class _ContinuingWriter(ExperimentWriter):
             len(kept),
             len(rows) - len(kept),
         )
+
+
+def _unused_name(path: Path) -> Path:
+    """``metrics.1.csv``, ``metrics.2.csv``, ...: the first such name beside ``path`` not taken."""
+    number = 1
+    while (kept := path.with_name(f"{path.stem}.{number}{path.suffix}")).exists():
+        number += 1
+    return kept
 
 
 def _row_step(row: dict[str, str]) -> float:

@@ -17,8 +17,9 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from .catalog import DATA_NOT_LEARNT, GENERATOR_TASKS
+from .catalog import DATA_NOT_LEARNT, GENERATOR_TASKS, trained_model_name
 from .config import CONFIG_DIR, load_config
+from .utils.console import stage
 
 log = logging.getLogger(__name__)
 
@@ -97,6 +98,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     )
     module = build_module(cfg, audio.dim)
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
+    if not cfg.trainer.get("enable_progress_bar", True):
+        # trainer.enable_progress_bar=false (debug=fast_dev_run, the tests) turns off
+        # callbacks.progress too: Lightning refuses a progress bar callback with the flag off.
+        from lightning.pytorch.callbacks import ProgressBar
+
+        callbacks = [c for c in callbacks if not isinstance(c, ProgressBar)]
     stopping = cfg.task.get("early_stopping")
     if stopping:  # the task trains to a plateau of its monitored validation metric
         from lightning.pytorch.callbacks import EarlyStopping
@@ -117,13 +124,15 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
         with atomic_output(run_dir / "config_resolved.yaml") as tmp:
             tmp.write_text(OmegaConf.to_yaml(resolved))
-    trainer.fit(module, datamodule=data, ckpt_path=resume)
+    with stage(f"training the {trained_model_name(cfg.task.name, cfg.task.module.get('part'))}"):
+        trainer.fit(module, datamodule=data, ckpt_path=resume)
     checkpoints = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
     best = next((c.best_model_path for c in checkpoints if c.monitor and c.best_model_path), None)
     last = next((c.last_model_path for c in checkpoints if c.last_model_path), None)
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     if cfg.get("test"):  # the test split, once, with the checkpoint selected on validation
-        trainer.test(module, datamodule=data, ckpt_path=best)
+        with stage("testing on the test split"):
+            trainer.test(module, datamodule=data, ckpt_path=best)
         metrics |= {
             k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("test/")
         }
@@ -161,7 +170,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             from .lightning.media import render_comparison
 
             split = "test" if "test" in data.cache.splits else "val"
-            render_comparison(generator, data.recordings(split)[0], run_dir / "media" / "clip.mp4")
+            clip = run_dir / "media" / "clip.mp4"
+            with stage("rendering the clip"):
+                render_comparison(generator, data.recordings(split)[0], clip)
     result = {
         "metrics": metrics,
         "run_dir": str(run_dir),
@@ -347,7 +358,8 @@ def _evaluate_after_training(
         if split not in data.cache.splits:
             log.warning("no %s split in this data: not evaluated", split)
             continue
-        results[split] = scorer.score(generator, data.recordings(split), seed=cfg.seed)
+        with stage(f"evaluating {split}"):
+            results[split] = scorer.score(generator, data.recordings(split), seed=cfg.seed)
         print_results({**results[split], "split": split})
     ablation = cfg.get("ablation") or {}
     record = {

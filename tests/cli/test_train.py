@@ -124,6 +124,12 @@ def test_experiments_and_debug_configs_set_what_they_say(tmp_path):
     main_job = compose_config(tmp_path, [])
     assert main_job.task.name == "quickstart" and main_job.task.evaluate_splits == ["val", "test"]
     assert main_job.vae_ckpt_path == "auto" and main_job.evaluator_ckpt_path == "auto"
+    # The CPU budget setting: the quickstart trains on channel-normalised frames; the paper
+    # experiments and the synthetic ablation keep the official raw frames.
+    assert main_job.task.module.motion_normalization == "channel"
+    assert compose_config(tmp_path, ["task=generator"]).task.module.motion_normalization == "none"
+    for experiment in (paper, speaker2, synthetic):
+        assert experiment.task.module.motion_normalization == "none"
 
 
 @pytest.mark.parametrize("representation", ["global", "local"])

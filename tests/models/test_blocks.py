@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+import torch
 from omegaconf import OmegaConf
 from torch import nn
 
@@ -58,3 +59,21 @@ def test_a_subclass_records_its_own_arguments():
         class Loose(RecordsArguments, nn.Module):
             def __init__(self, **kwargs) -> None:
                 super().__init__()
+
+
+@pytest.mark.parametrize("self_attention", [True, False])
+def test_attend_is_the_multihead_attention_modules_own_forward(self_attention):
+    """blocks.attend skips nn.MultiheadAttention's batch-first transposes, not its maths."""
+    from globaldiff.models.blocks import attend
+
+    torch.manual_seed(0)
+    attention = nn.MultiheadAttention(32, 4, batch_first=True)
+    query = torch.randn(3, 10, 32, requires_grad=True)
+    memory = query if self_attention else torch.randn(3, 6, 32)
+    ours = attend(attention, query, memory)
+    theirs = attention(query, memory, memory, need_weights=False)[0]
+    torch.testing.assert_close(ours, theirs)
+    torch.testing.assert_close(
+        torch.autograd.grad(ours.square().sum(), query)[0],
+        torch.autograd.grad(theirs.square().sum(), query)[0],
+    )

@@ -12,6 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..utils.console import quiet_third_party
+
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -275,6 +277,7 @@ def _fingertip_trajectory(args: argparse.Namespace, console) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    quiet_third_party()
     from rich.console import Console
     from rich.table import Table
 

@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..utils.console import quiet_third_party
+
 
 def _speakers(text: str) -> str | list[int]:
     if text == "all":
@@ -123,6 +125,7 @@ def inspect_corpus(
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    quiet_third_party()
     from rich.console import Console
 
     console = Console(stderr=args.command == "inspect" and args.json)

@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..config import CONFIG_DIR
 from ..report import print_results, results_markdown
+from ..utils.console import quiet_third_party
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +108,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     from ..evaluation import MetricSettings, score_motion_files
     from ..lightning.evaluation import GeneratorScorer, load_evaluator, mean_pose_frame
     from ..representation import MotionRepresentation
+    from ..utils.console import stage
     from ..utils.io import atomic_output
 
     _check_request(cfg)
@@ -158,7 +160,8 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
             use_distributed_sampler=False,
             default_root_dir=cfg.run_dir,
         )
-        trainer.test(run, verbose=False)
+        with stage(f"evaluating {cfg.split}"):
+            trainer.test(run, verbose=False)
         results = run.results
         if trainer.global_rank == 0:
             print_results(results)
@@ -172,10 +175,11 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         baselines.append("mean_pose")
         mean_pose = mean_pose_frame(data.stats["motion_mean"])
     evaluation = scorer.settings.build(scorer.evaluator, scorer.mean_speed, baselines=baselines)
-    scored = score_motion_files(
-        cfg.pred_dir, recordings, representation, evaluation, mean_pose,
-        min_coverage=float(cfg.min_coverage),
-    )  # fmt: skip
+    with stage(f"evaluating {cfg.split}"):
+        scored = score_motion_files(
+            cfg.pred_dir, recordings, representation, evaluation, mean_pose,
+            min_coverage=float(cfg.min_coverage),
+        )  # fmt: skip
     results = {**evaluation.compute(), **extra, **scored, "pred_dir": str(cfg.pred_dir)}
     with atomic_output(out_path) as tmp:
         tmp.write_text(json.dumps(results, indent=2, sort_keys=True))
@@ -185,6 +189,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="eval")
 def main(cfg: DictConfig) -> None:
+    quiet_third_party()
     if cfg.get("print_config"):
         log.info("\n%s", OmegaConf.to_yaml(cfg))
     try:

@@ -18,6 +18,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from ..config import CONFIG_DIR
+from ..utils.console import quiet_third_party
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +71,7 @@ def _check_required(cfg: DictConfig) -> None:
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="generate")
 def _hydra_main(cfg: DictConfig) -> None:
+    quiet_third_party()
     try:
         generate(cfg)
     except (FileNotFoundError, ValueError) as error:

@@ -11,6 +11,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..utils.console import quiet_third_party
+
 __all__ = ["load_labelled_motions", "main"]
 
 
@@ -59,6 +61,7 @@ def load_labelled_motions(
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    quiet_third_party()
     from rich.console import Console
 
     console = Console()

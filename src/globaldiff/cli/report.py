@@ -15,6 +15,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..utils.console import quiet_third_party
+
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -38,6 +40,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    quiet_third_party()
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table

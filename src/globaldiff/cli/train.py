@@ -17,6 +17,7 @@ from omegaconf import DictConfig
 
 from ..config import CONFIG_DIR, load_config
 from ..training import build_module, train
+from ..utils.console import quiet_third_party
 
 log = logging.getLogger(__name__)
 
@@ -27,8 +28,9 @@ __all__ = ["CONFIG_DIR", "build_module", "load_config", "main", "train"]
 def main(cfg: DictConfig) -> float | None:
     from hydra.errors import InstantiationException
 
-    from ..distributed import finish_job, prepare_job
+    from ..distributed import finish_job, prepare_job, rank_zero
 
+    quiet_third_party()
     prepare_job()
     try:
         result = train(cfg)
@@ -43,9 +45,10 @@ def main(cfg: DictConfig) -> float | None:
         raise SystemExit(2) from error
     finally:
         finish_job()
-    log.info("run directory: %s", result["run_dir"])
-    if result["last_ckpt"]:
-        log.info("last checkpoint: %s", result["last_ckpt"])
+    if rank_zero():  # once per job, not once per DDP process
+        log.info("run directory: %s", result["run_dir"])
+        if result["last_ckpt"]:
+            log.info("last checkpoint: %s", result["last_ckpt"])
     metric = cfg.get("optimized_metric")
     if metric:  # the objective of a sweeper (Optuna)
         if metric not in result["metrics"]:

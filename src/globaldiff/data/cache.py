@@ -247,7 +247,7 @@ def _write_splits(
     split_names = sorted({e.split for e, _ in recordings}, key=("train", "val", "test").index)
     dims = {"motion": representation.dim, "expressions": 100, "audio": audio_encoder.dim}
     index: dict[str, list[dict[str, Any]]] = {}
-    bar = _progress(sum(frames for _, frames in recordings) / fps / 60, progress)
+    bar = _progress(sum(frames for _, frames in recordings), fps, progress)
     for split in split_names:
         members = [(e, n) for e, n in recordings if e.split == split]
         folder = staging / split
@@ -280,7 +280,7 @@ def _write_splits(
                 asdict(RecordingIndex(entry.id, entry.speaker, row, frames, str(entry.wav)))
             )
             row += frames
-            bar.update(frames / fps / 60)
+            bar.update(frames)
         for array in out.values():
             array.flush()
         np.save(folder / "rest_joints.npy", np.stack(rest).astype(np.float32))
@@ -316,10 +316,13 @@ def _statistics(folder: Path) -> dict[str, np.ndarray]:
     return stats
 
 
-def _progress(total_minutes: float, enabled: bool):
+def _progress(total_frames: int, fps: float, enabled: bool):
+    """A bar counting frames, shown in recording-minutes. Counting whole frames (not minutes,
+    rounded) ends it exactly at its total: a total rounded down made tqdm warn "clamping frac"."""
     from tqdm.auto import tqdm
 
     return tqdm(
-        total=round(total_minutes, 2), unit="min", desc="preprocessing", disable=not enabled,
+        total=total_frames, unit="min", unit_scale=1 / (fps * 60), desc="preprocessing",
+        disable=not enabled,
         bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} recording-min [{elapsed}<{remaining}]",
     )  # fmt: skip

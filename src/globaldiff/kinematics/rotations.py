@@ -193,7 +193,10 @@ def geodesic_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     (where ``acos((trace - 1) / 2)`` is off by ~1e-4 rad in float32) and near pi, exactly 0 with a
     zero gradient at ``a = b``, and cheap enough for a training loss over every joint and frame.
     """
-    m = a.transpose(-1, -2) @ b
+    # einsum rather than ``a.transpose(-1, -2) @ b``: the same values, and for millions of 3 x 3
+    # products it does not depend on the inputs' layout (column-major rotations, as linalg.qr
+    # returns them, make the batched matmul about 4x slower forward and backward on CPU).
+    m = torch.einsum("...ki,...kj->...ij", a, b)
     cos = (m.diagonal(dim1=-2, dim2=-1).sum(-1) - 1.0) / 2.0
     skew = torch.stack(
         (m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]),

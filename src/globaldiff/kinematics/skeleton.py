@@ -41,6 +41,7 @@ __all__ = [
     "SMPLX_PARENTS",
     "Skeleton",
     "angular_matrix",
+    "angular_matrix_difference",
     "load_rest_joint_table",
     "load_rest_joints",
     "mirror_points",
@@ -449,6 +450,15 @@ def angular_matrix(directions: torch.Tensor) -> torch.Tensor:
     cost is quadratic in the number of bones.
     """
     return directions @ directions.transpose(-1, -2)
+
+
+def angular_matrix_difference(directions: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+    """``angular_matrix(directions) - angular_matrix(reference)``, both ``(..., B, 3)`` ->
+    ``(..., B, B)``, as one product ``[d, r] [d, -r]^T``: neither matrix is formed on its own,
+    which saves a quadratic-size tensor and a pass over it (the angular loss, every step)."""
+    return torch.cat((directions, reference), dim=-1) @ torch.cat(
+        (directions, -reference), dim=-1
+    ).transpose(-1, -2)
 
 
 # ---------------------------------------------------------------------- rest joint files

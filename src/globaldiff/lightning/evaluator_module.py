@@ -150,9 +150,9 @@ class EvaluatorModule(L.LightningModule):
         motion = datamodule.datasets["train"].arrays.motion
         total, total_sq, count = 0.0, 0.0, 0
         for start in range(0, len(motion), 8192):
-            chunk = torch.from_numpy(
-                np.asarray(motion[start : start + 8192], dtype=np.float32)
-            ).double()
+            # np.array copies: the slice of the read-only memory map (np.asarray's view of it)
+            # is no array torch may wrap
+            chunk = torch.from_numpy(np.array(motion[start : start + 8192], dtype=np.float64))
             rot6d = self.part_rot6d(self.representation.local_rot6d(chunk))
             total, total_sq, count = (
                 total + rot6d.sum(0),

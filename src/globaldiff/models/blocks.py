@@ -12,7 +12,7 @@ from typing import Any
 import torch
 from torch import nn
 
-__all__ = ["AdaLNBlock", "Normalizer", "RecordsArguments", "sinusoidal_encoding"]
+__all__ = ["AdaLNBlock", "Normalizer", "RecordsArguments", "attend", "sinusoidal_encoding"]
 
 
 def _plain(value: Any) -> Any:
@@ -142,9 +142,39 @@ class AdaLNBlock(nn.Module):
 
     def forward(self, x: torch.Tensor, cond: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
         mods = self.modulation(cond)[:, None, :].chunk(9, dim=-1)
-        h = self.norms[0](x) * (1 + mods[1]) + mods[0]
-        x = x + mods[2] * self.self_attn(h, h, h, need_weights=False)[0]
-        h = self.norms[1](x) * (1 + mods[4]) + mods[3]
-        x = x + mods[5] * self.cross_attn(h, memory, memory, need_weights=False)[0]
-        h = self.norms[2](x) * (1 + mods[7]) + mods[6]
-        return x + mods[8] * self.mlp(h)
+        # addcmul: shift + norm * (1 + scale) and x + gate * y in one pass each (the same values)
+        h = torch.addcmul(mods[0], self.norms[0](x), 1 + mods[1])
+        x = torch.addcmul(x, mods[2], attend(self.self_attn, h, h))
+        h = torch.addcmul(mods[3], self.norms[1](x), 1 + mods[4])
+        x = torch.addcmul(x, mods[5], attend(self.cross_attn, h, memory))
+        h = torch.addcmul(mods[6], self.norms[2](x), 1 + mods[7])
+        return torch.addcmul(x, mods[8], self.mlp(h))
+
+
+def attend(
+    attention: nn.MultiheadAttention, query: torch.Tensor, memory: torch.Tensor
+) -> torch.Tensor:
+    """``attention(query, memory, memory)`` for a batch-first ``nn.MultiheadAttention`` without
+    its bookkeeping: ``query (B, T, D)``, ``memory (B, M, D)`` -> ``(B, T, D)``.
+
+    The same weights and values as the module's own forward (kept, with its parameter names, for
+    the checkpoints); the module transposes batch-first inputs to sequence-first and back, and
+    those copies cost about a tenth of a small generator's training step on CPU. ``memory is
+    query`` takes the fused projection of self-attention.
+    """
+    heads, width = attention.num_heads, attention.embed_dim
+    weight, bias = attention.in_proj_weight, attention.in_proj_bias
+
+    def split_heads(t: torch.Tensor) -> torch.Tensor:  # (B, N, D) -> (B, H, N, D / H)
+        return t.unflatten(-1, (heads, width // heads)).transpose(1, 2)
+
+    if memory is query:
+        q, k, v = nn.functional.linear(query, weight, bias).chunk(3, dim=-1)
+    else:
+        q = nn.functional.linear(query, weight[:width], bias[:width])
+        k, v = nn.functional.linear(memory, weight[width:], bias[width:]).chunk(2, dim=-1)
+    dropout = attention.dropout if attention.training else 0.0
+    out = nn.functional.scaled_dot_product_attention(
+        split_heads(q), split_heads(k), split_heads(v), dropout_p=dropout
+    )
+    return attention.out_proj(out.transpose(1, 2).flatten(-2))

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import subprocess
 import sys
 
 from ..utils.io import file_sha256
+from ..utils.machine import cpu_model
 from . import MANIFEST, RULER_DIR, export
 
 # What each shipped network needs to measure; the rest of its checkpoint stays out.
@@ -24,17 +24,6 @@ DROPPED = {
     "vae": ("vae.dec_", "vae.out_norm.", "vae.out_proj."),
 }
 ENTRIES = (("evaluator", None), ("evaluator", "body"), ("evaluator", "hands"), ("vae", None))
-
-
-def _cpu() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                return line.split(":", 1)[1].strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return platform.processor() or "unknown"
 
 
 def _commit() -> str | None:
@@ -80,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     manifest = {
         "ruler": args.ruler,
         "trained_on": {
-            "cpu": _cpu(),
+            "cpu": cpu_model(),
             "threads": torch.get_num_threads(),
             "cpu_capability": torch.backends.cpu.get_cpu_capability(),
             "torch": torch.__version__,

@@ -16,3 +16,12 @@ last_checkpoint:
   dirpath: ${run_dir}/checkpoints
   every_n_steps: 100
   save_on_signal: USR2
+# Progress: Lightning's rich bar on a terminal; when the output is a file or a pipe (> log 2>&1,
+# SLURM), a log line (step/max, epoch, loss, elapsed, steps/s, ETA) every every_n_steps optimizer
+# steps or every_n_seconds, whichever comes first, and one after each validation.
+# style: auto (by whether stdout is a terminal) | bar | lines; null leaves Lightning's default bar.
+progress:
+  _target_: globaldiff.lightning.progress.console_progress
+  style: auto
+  every_n_steps: 50
+  every_n_seconds: 30

@@ -20,6 +20,10 @@ task:
   # would make every row a ~500-step model whatever the schedule, and one such checkpoint had a
   # reversed head (docs/results/ablation_synthetic.md).
   evaluate_checkpoint: last
+  # The official raw frames, as the published table was measured (the quickstart's budget
+  # setting, channel-normalised frames, is not an ablation row).
+  module:
+    motion_normalization: none
 trainer:
   max_steps: 4000
   max_epochs: -1
