@@ -268,7 +268,8 @@ def compare(reference: str, steps: int, rounds: int, profile_steps: int = 0) -> 
     if profile_steps:  # a run of its own: the profiler's overhead stays out of the timed rounds
         for name, src in sides.items():
             workdir = scratch / f"profile-{name.replace(' ', '_')}"
-            profiles[name] = _run_side(src, profile_steps, workdir, profile_steps)["profile"]
+            # one step more than profiled: the profiler stops at the start of the next step
+            profiles[name] = _run_side(src, profile_steps + 1, workdir, profile_steps)["profile"]
     for round_ in range(rounds):
         for name, src in sides.items():
             workdir = scratch / f"{round_}-{name.replace(' ', '_')}"

@@ -86,7 +86,8 @@ def test_run_all_writes_machine_and_figures(tmp_path, capsys):
     assert path.is_file()
     saved = json.loads(path.read_text())
     machine = saved["machine"]
-    assert {"processor", "cpu_count", "torch", "torch_threads"} <= set(machine)
+    assert {"cpu", "cpu_capability", "cpu_count", "torch", "torch_threads"} <= set(machine)
+    assert machine["cpu"] and machine["cpu"] != "unknown CPU"
     assert machine["cpu_count"] >= 1 and machine["torch_threads"] >= 1
     assert list(saved["benchmarks"]) == ["angular"]
     _check_angular(saved["benchmarks"]["angular"], [55, 110, 220])
@@ -198,3 +199,15 @@ def test_ablation_curves_finds_each_seeds_lowest_validation_step(tmp_path, capsy
     rows = out.read_text().splitlines()
     assert rows[0] == "label,seed,step,key,value" and len(rows) == 1 + 2 * 5 * 2
     assert plot.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_training_compare_runs_both_commits_and_checks_their_step0_losses():
+    """benchmarks/training.py --compare: a commit against itself agrees exactly at step 0 (about
+    3 min: two real quickstart loops of a few steps, the corpus built once)."""
+    training = _benchmark("training")
+    result = training.compare("HEAD", steps=2, rounds=1, profile_steps=1)
+    assert result["step0_max_relative_difference"] <= 1e-5
+    assert _positive(result["speedup"])
+    assert all(_positive(r["seconds_per_step"]) for rs in result["runs"].values() for r in rs)
+    assert all(entry["self_ms_per_step"] >= 0 for p in result["profiles"].values() for entry in p)

@@ -43,6 +43,7 @@ def test_kill_9_during_training_then_resume_finishes(tmp_path):
     command = [
         sys.executable, "-m", "globaldiff.cli.train", "task=generator", "loss.latent=0",
         "trainer.max_steps=60", "trainer.max_epochs=100", "trainer.val_check_interval=5",
+        "trainer.check_val_every_n_epoch=1",
         "+trainer.limit_val_batches=1", "data.batch_size=8", "trainer.enable_progress_bar=false",
         "print_config=false", f"hydra.run.dir={run_dir}", "ckpt_path=last",
     ]  # fmt: skip

@@ -147,30 +147,38 @@ def test_geodesic_and_seed_terms_follow_the_official_definitions():
 
 @pytest.mark.parametrize("kind", ["global", "local"])
 def test_structure_terms_equal_their_direct_formulas_values_and_gradients(kind):
-    """The residual forms (anchors of the differences, one product for the two angular matrices,
-    one set of per-frame geodesic errors) give what the direct formulas give, gradients too."""
+    """The residual forms (anchors of the differences, one product for the two angular matrices)
+    give what the direct formulas give, gradients too."""
     import torch.nn.functional as F
 
-    from globaldiff.kinematics import angular_matrix
+    from globaldiff.kinematics import angular_matrix, angular_matrix_difference
 
     rep, target, rest = _motion(kind)
     noisy = (target + 0.05 * torch.randn_like(target)).requires_grad_(True)
     off = dict(simple=0, position=0, anchor=0, angular=0, latent=0, geodesic=0, seed=0)
     pred_geo, true_geo = MotionGeometry(noisy, rest, rep), MotionGeometry(target, rest, rep)
-    direct = {
-        "angular": F.l1_loss(pred_geo.angular, true_geo.angular),
-        "anchor": F.smooth_l1_loss(pred_geo.anchors, true_geo.anchors, beta=0.02),
-    }
+    angular = _call(ConstraintLosses(**{**off, "angular": 1}), rep, noisy, target, rest)
+    torch.testing.assert_close(angular["angular"], F.l1_loss(pred_geo.angular, true_geo.angular))
+    # Its gradient through the difference matrix (the L1's own subgradient is arbitrary where
+    # two bones' cosine is the same in both motions, as for siblings, which share a rotation).
+    ours = angular_matrix_difference(pred_geo.bone_directions, true_geo.bone_directions)
+    direct = pred_geo.angular - true_geo.angular
+    torch.testing.assert_close(ours, direct, rtol=1e-5, atol=1e-6)
+    cotangent = torch.randn_like(direct)
+    grad_ours = torch.autograd.grad(ours, noisy, cotangent, retain_graph=True)[0]
+    grad_direct = torch.autograd.grad(direct, noisy, cotangent, retain_graph=True)[0]
+    # float32 rounding of sums over all bone pairs, on the gradient's own scale
     torch.testing.assert_close(
-        pred_geo.angular,
-        angular_matrix(pred_geo.skeleton.bone_directions(pred_geo.global_rotations)),
+        grad_ours, grad_direct, rtol=1e-4, atol=1e-6 * grad_direct.abs().max()
     )
-    for term, weights in (
-        ("angular", {**off, "angular": 1}),
-        ("anchor", {**off, "anchor": 1, "merge_anchors": False}),
-    ):
-        got = _call(ConstraintLosses(**weights), rep, noisy, target, rest)[term]
-        torch.testing.assert_close(got, direct[term])
-        (grad_got,) = torch.autograd.grad(got, noisy)
-        (grad_direct,) = torch.autograd.grad(direct[term], noisy, retain_graph=True)
-        torch.testing.assert_close(grad_got, grad_direct, rtol=1e-4, atol=1e-7)
+    anchor = _call(
+        ConstraintLosses(**{**off, "anchor": 1, "merge_anchors": False}), rep, noisy, target, rest
+    )["anchor"]
+    direct_anchor = F.smooth_l1_loss(pred_geo.anchors, true_geo.anchors, beta=0.02)
+    torch.testing.assert_close(anchor, direct_anchor)
+    torch.testing.assert_close(
+        torch.autograd.grad(anchor, noisy)[0],
+        torch.autograd.grad(direct_anchor, noisy)[0],
+        rtol=1e-4, atol=1e-7,
+    )  # fmt: skip
+    assert torch.equal(angular_matrix(pred_geo.bone_directions), pred_geo.angular)
