@@ -119,6 +119,7 @@ class SpeechToMotion:
     ) -> SpeechToMotion:
         """``sampling``: other generation settings than the checkpoint's (filter, joins, solver;
         see ``GlobalDiffModule.load_for_sampling``)."""
+        from .faults import CheckpointUnreadable
         from .lightning import GlobalDiffModule
 
         path = Path(path)
@@ -129,6 +130,10 @@ class SpeechToMotion:
             )
         try:
             module = GlobalDiffModule.load_for_sampling(path, sampling, map_location="cpu")
+        except CheckpointUnreadable as error:  # what is wrong with the file, in its words
+            raise ValueError(
+                f"cannot load {path} as a GlobalDiff generator: {error.reason}"
+            ) from error
         except ValueError as error:
             if "unknown sampling settings" in str(error):
                 raise

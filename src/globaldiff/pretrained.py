@@ -15,12 +15,10 @@ main evaluator's key, and its cache, are unchanged by them.
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
 import logging
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,8 +26,9 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from .catalog import DATA_NOT_LEARNT, GENERATOR_TASKS, PRETRAINED_TASKS, trained_model_name
 from .config import compose_group
+from .faults import TrainingDiverged
 from .utils.console import stage
-from .utils.io import atomic_directory
+from .utils.io import atomic_directory, file_lock
 
 log = logging.getLogger(__name__)
 
@@ -98,17 +97,6 @@ def _module_key(module: dict[str, Any]) -> dict[str, Any]:
     return module
 
 
-@contextlib.contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def key_digest(cfg: DictConfig, task: str, part: str | None = None) -> tuple[str, str]:
     """``(name, digest)`` of the pretrained ``task`` (``part``) for ``cfg``: ``evaluator_hands``,
     ``78f4b8de60e4``; the cache folder is ``<name>-<digest>``."""
@@ -158,11 +146,11 @@ def pretrained_checkpoint(
     ckpt = folder / "checkpoints" / "last.ckpt"
     if ckpt.is_file():
         log.info("reusing the pretrained %s at %s", task, ckpt)
-        return ckpt
-    with _locked(Path(cfg.pretrain.dir) / f".{name}-{digest}.lock"):
+        return _checked_cache(ckpt, folder, name)
+    with file_lock(Path(cfg.pretrain.dir) / f".{name}-{digest}.lock"):
         if ckpt.is_file():
             log.info("reusing the pretrained %s that another job built meanwhile: %s", name, ckpt)
-            return ckpt
+            return _checked_cache(ckpt, folder, name)
         if train_fn is None:
             raise ValueError(
                 f"the pretrained {name} is not cached at {folder}; pass train_fn "
@@ -174,10 +162,33 @@ def pretrained_checkpoint(
         ):
             log.info("pretraining the %s once for every job that shares it: %s", name, folder)
             sub = _pretraining_config(cfg, task, staging, part)
-            result = train_fn(sub)
+            try:
+                result = train_fn(sub)
+            except TrainingDiverged as fault:  # the staging folder is removed on the way out
+                context = f"pretraining the {trained_model_name(task, part)}"
+                raise fault.replace(checkpoint=None, context=context) from None
             if not result["last_ckpt"]:
                 raise RuntimeError(f"pretraining the {name} wrote no checkpoint in {staging}")
             (staging / "key.json").write_text(json.dumps(key, indent=2, sort_keys=True))
+    return ckpt
+
+
+def _checked_cache(ckpt: Path, folder: Path, name: str) -> Path:
+    """``ckpt`` if it is readable and its weights are finite; else one line with the fix. (A job
+    that diverges while building it leaves nothing in the cache; this catches damage after, and
+    caches written before divergences were caught.)"""
+    from .faults import CheckpointUnreadable
+    from .utils.checkpoint import check_checkpoint, nonfinite_tensors
+
+    fix = f"delete {folder} and the next job rebuilds it"
+    try:
+        state = check_checkpoint(ckpt, f"the cached {name}")
+    except CheckpointUnreadable as error:
+        raise CheckpointUnreadable(ckpt, error.reason, fix) from None
+    bad = nonfinite_tensors(state.get("state_dict") or {})
+    if bad:
+        shown = ", ".join(bad[:3]) + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
+        raise CheckpointUnreadable(ckpt, f"its weights are not finite ({shown})", fix)
     return ckpt
 
 

@@ -781,6 +781,7 @@ def _notes(
     root: Path,
     split: str,
     settings: dict[str, Any] | None = None,
+    diverged: Sequence[dict[str, Any]] = (),
 ) -> list[str]:
     other = next(s for s in SPLITS if s != split)
     notes = []
@@ -795,6 +796,15 @@ def _notes(
         notes.append(
             f"{len(missing)} job(s) without results.json (failed or unfinished), not in the "
             f"table: {_paths(missing, root)}"
+        )
+    if diverged:
+        listed = "; ".join(
+            f"{_paths([r['job_dir']], root)} at step {(r.get('diverged') or {}).get('step', '?')} "
+            f"({', '.join((r.get('diverged') or {}).get('terms') or ['?'])})"
+            for r in diverged
+        )
+        notes.append(
+            f"{len(diverged)} job(s) diverged (a loss not finite), not in the table: {listed}"
         )
     gt = next((r for r in rows if r["method"] == "ground truth"), None)
     if gt is not None and gt["fgd"] is not None:
@@ -1000,9 +1010,13 @@ def build_report(multirun_dir: str | Path, split: str = "test") -> Report:
     :func:`aggregate`); nothing is written."""
     root = Path(multirun_dir)
     results, missing = collect_results(root)
+    # A job that diverged wrote a results.json with no scores (globaldiff.training): listed apart.
+    diverged = [r for r in results if r.get("status") == "diverged"]
+    results = [r for r in results if r.get("status") != "diverged"]
     rows = aggregate(results, split)
     settings = evaluation_settings(results, split)
-    return Report(root, split, rows, _notes(rows, missing, root, split, settings), missing)
+    notes = _notes(rows, missing, root, split, settings, diverged)
+    return Report(root, split, rows, notes, missing)
 
 
 def write_report(

@@ -129,6 +129,16 @@ class _ContinuingWriter(ExperimentWriter):
             len(rows) - len(kept),
         )
 
+    def _rewrite_with_new_header(self, fieldnames: list[str]) -> None:
+        # Lightning rewrites the file in place when a new metric appears: a full disk or a kill
+        # midway would leave a truncated history under the name a resume reads.
+        path = Path(self.metrics_file_path)
+        _, rows = read_metrics_rows(path)
+        with atomic_output(path) as tmp, tmp.open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=fieldnames)
+            writer.writeheader()
+            writer.writerows(rows)
+
 
 def _unused_name(path: Path) -> Path:
     """``metrics.1.csv``, ``metrics.2.csv``, ...: the first such name beside ``path`` not taken."""

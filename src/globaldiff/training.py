@@ -10,8 +10,12 @@ it directly; :func:`build_module` instantiates the LightningModule of ``cfg.task
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import logging
 import os
+import signal
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from .catalog import DATA_NOT_LEARNT, GENERATOR_TASKS, trained_model_name
 from .config import CONFIG_DIR, load_config
+from .faults import TrainingDiverged
 from .utils.console import stage
 
 log = logging.getLogger(__name__)
@@ -53,15 +58,75 @@ def _print_config(cfg: DictConfig) -> None:
 
 
 def _resume_path(cfg: DictConfig, run_dir: Path) -> str | None:
+    """The checkpoint ``fit`` resumes from: ``ckpt_path`` as given (checked readable), or for
+    ``ckpt_path=last`` the run's ``last.ckpt``, falling back to the newest readable checkpoint of
+    its folder (``last-prev.ckpt``, the best one) when ``last.ckpt`` is damaged."""
+    from .faults import CheckpointUnreadable
+    from .utils.checkpoint import check_checkpoint, newest_readable
+
     ckpt_path = cfg.get("ckpt_path")
+    if ckpt_path in (None, ""):
+        return None
     if ckpt_path != "last":
-        return ckpt_path
-    last = run_dir / "checkpoints" / "last.ckpt"
-    if last.is_file():
+        check_checkpoint(ckpt_path, "ckpt_path")
+        return str(ckpt_path)
+    folder = run_dir / "checkpoints"
+    last = folder / "last.ckpt"
+    if not folder.is_dir() or not any(folder.glob("*.ckpt")):
+        log.info("ckpt_path=last but %s does not exist yet: starting fresh", last)
+        return None
+    found = newest_readable(folder)
+    if found is None:
+        raise CheckpointUnreadable(
+            folder,
+            "no checkpoint in it can be read (each one is named above)",
+            f"delete {folder} to train this run from the start",
+        )
+    path, step = found
+    if path != last:
+        log.warning(
+            "ckpt_path=last: %s cannot be read; resuming from %s (step %d) instead",
+            last,
+            path,
+            step,
+        )
+    else:
         log.info("resuming from %s", last)
-        return str(last)
-    log.info("ckpt_path=last but %s does not exist yet: starting fresh", last)
-    return None
+    return str(path)
+
+
+@contextlib.contextmanager
+def _run_folder(run_dir: Path) -> Iterator[None]:
+    """Hold the run folder for this job (rank 0; its other ranks are part of the same job): a
+    second job started in it meanwhile is refused at once, before it writes anything, and a folder
+    that cannot be written to fails here, before any training."""
+    from .distributed import rank_zero
+    from .faults import RunFolderBusy, WriteFailed
+    from .utils.io import file_lock
+
+    if not rank_zero():
+        yield
+        return
+    lock = run_dir / RUN_LOCK_FILE
+    try:
+        with file_lock(lock, wait=False):
+            yield
+    except BlockingIOError as error:
+        holder = getattr(error, "holder", {}) or {}
+        who = ", ".join(f"{k} {holder[k]}" for k in ("pid", "host", "since") if k in holder)
+        raise RunFolderBusy(
+            f"{run_dir} is in use by another job ({who or 'its lock is held'}): wait for it to "
+            "end, or give this run another folder (hydra.run.dir=...)"
+        ) from None
+    except PermissionError as error:
+        raise WriteFailed("the run folder", error.filename or lock, error) from None
+    except OSError as error:
+        if error.errno not in (errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EACCES):
+            raise
+        raise WriteFailed("the run folder", error.filename or lock, error) from None
+
+
+RUN_LOCK_FILE = ".lock"  # held (flock) by the job training in a run folder
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
@@ -70,19 +135,28 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     ``vae_ckpt_path=auto`` / ``evaluator_ckpt_path=auto`` are resolved first (built once and
     shared, see :mod:`globaldiff.pretrained`). A generator task with ``task.evaluate_splits``
     evaluates those splits after training (rank 0, ``task.evaluate_checkpoint``: the best one by
-    default) and writes ``results.json`` and ``results.md``; ``task.render_clip`` renders ground truth | generated to ``media/``.
+    default) and writes ``results.json`` and ``results.md``; ``task.render_clip`` renders ground
+    truth | generated to ``media/``.
 
     Returns ``{"metrics": {name: float}, "run_dir": str, "last_ckpt": str | None,
-    "best_ckpt": str | None, "results": {split: {metric: float}}}``.
+    "best_ckpt": str | None, "results": {split: {metric: float}}}``. Raises
+    :class:`~globaldiff.faults.TrainingDiverged` (after writing a ``diverged`` record) when a loss
+    term is not finite, and the other faults of :mod:`globaldiff.faults` (docs/faults.md).
     """
+    run_dir = Path(cfg.run_dir)
+    with _run_folder(run_dir):
+        return _train(cfg, run_dir)
+
+
+def _train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     import lightning as L
     from hydra.utils import instantiate
+    from lightning.pytorch.utilities.exceptions import SIGTERMException
 
     from .distributed import finish_job, rank_zero
     from .pretrained import resolve_auto_checkpoints
     from .tracking import checkpoint_step, finish_trackers, log_config, prepare_resume
 
-    run_dir = Path(cfg.run_dir)
     if cfg.get("print_config") and rank_zero():
         _print_config(cfg)
     fingerprint = _fingerprint(cfg)
@@ -104,6 +178,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         from lightning.pytorch.callbacks import ProgressBar
 
         callbacks = [c for c in callbacks if not isinstance(c, ProgressBar)]
+    from .lightning.nonfinite import NonFiniteGuard
+
+    if not any(isinstance(c, NonFiniteGuard) for c in callbacks):  # on in every config
+        callbacks.append(NonFiniteGuard())
     stopping = cfg.task.get("early_stopping")
     if stopping:  # the task trains to a plateau of its monitored validation metric
         from lightning.pytorch.callbacks import EarlyStopping
@@ -124,8 +202,22 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
         with atomic_output(run_dir / "config_resolved.yaml") as tmp:
             tmp.write_text(OmegaConf.to_yaml(resolved))
-    with stage(f"training the {trained_model_name(cfg.task.name, cfg.task.module.get('part'))}"):
-        trainer.fit(module, datamodule=data, ckpt_path=resume)
+    try:
+        with stage(
+            f"training the {trained_model_name(cfg.task.name, cfg.task.module.get('part'))}"
+        ):
+            trainer.fit(module, datamodule=data, ckpt_path=resume)
+    except TrainingDiverged as fault:
+        from .utils.checkpoint import newest_readable
+
+        found = newest_readable(run_dir / "checkpoints")
+        fault = fault.replace(checkpoint=str(found[0]) if found else None)
+        if trainer.global_rank == 0:
+            _write_diverged(cfg, fingerprint, run_dir, fault, int(trainer.world_size))
+        finish_job()
+        raise fault from None
+    except SIGTERMException as error:  # Lightning's own SIGTERM stop exits 0 by default
+        raise SystemExit(128 + signal.SIGTERM) from error
     checkpoints = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
     best = next((c.best_model_path for c in checkpoints if c.monitor and c.best_model_path), None)
     last = next((c.last_model_path for c in checkpoints if c.last_model_path), None)
@@ -222,6 +314,13 @@ def _finished_result(cfg: DictConfig, run_dir: Path, fingerprint: str) -> dict[s
             record = json.loads(path.read_text())
         except json.JSONDecodeError:
             record = {}
+        if record.get("config") == fingerprint and record.get("status") == "diverged":
+            log.info(
+                "%s diverged before with this config: not retrained (delete %s to try again)",
+                run_dir,
+                path.name,
+            )
+            raise TrainingDiverged(**record["diverged"])
         if record.get("config") == fingerprint and "result" in record:
             log.info(
                 "%s finished before with this config: not retrained (delete %s to retrain)",
@@ -324,6 +423,46 @@ def _write_finished(
     }
     with atomic_output(run_dir / FINISHED_FILE) as tmp:
         tmp.write_text(json.dumps(record, indent=2, default=str))
+
+
+def _write_diverged(
+    cfg: DictConfig, fingerprint: str, run_dir: Path, fault: TrainingDiverged, world_size: int
+) -> None:
+    """The records of a diverged job: ``finished.json`` (a rerun with ``ckpt_path=last`` and this
+    config stops at once, as it would diverge again) and, for a task that writes one,
+    ``results.json`` with no scores, which ``globaldiff-report`` lists as diverged."""
+    import json
+    import time
+
+    from .utils.io import atomic_output
+
+    diverged = fault.record()
+    record = {
+        "config": fingerprint,
+        "status": "diverged",
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "training": {"world_size": world_size, "pid": os.getpid()},
+        "diverged": diverged,
+    }
+    with atomic_output(run_dir / FINISHED_FILE) as tmp:
+        tmp.write_text(json.dumps(record, indent=2, default=str))
+    if not cfg.task.get("evaluate_splits"):
+        return
+    ablation = cfg.get("ablation") or {}
+    results = {
+        "status": "diverged",
+        "diverged": diverged,
+        "task": cfg.task.name,
+        "ablation": ablation.get("name"),
+        "ablation_label": ablation.get("label"),
+        "representation": cfg.representation.kind,
+        "seed": int(cfg.seed),
+        "overrides": _job_overrides(),
+        "run_dir": str(run_dir),
+        "splits": {},
+    }
+    with atomic_output(run_dir / "results.json") as tmp:
+        tmp.write_text(json.dumps(results, indent=2, sort_keys=True))
 
 
 def _evaluate_after_training(

@@ -24,7 +24,7 @@ GROUPS = {
     "logger": ["csv", "tensorboard", "wandb", "many", "none"],
     "callbacks": ["default", "evaluation", "media"],
     "experiment": ["quickstart", "paper_all_speakers", "paper_speaker2", "ablation_synthetic"],
-    "debug": ["fast_dev_run", "overfit"],
+    "debug": ["fast_dev_run", "overfit", "nonfinite"],
     "hparams_search": ["optuna", "ablation_grid"],
     "hydra/launcher": ["basic", "slurm", "submitit_slurm"],
     "hydra/output": ["globaldiff", "default"],

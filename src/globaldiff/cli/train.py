@@ -16,12 +16,20 @@ import hydra
 from omegaconf import DictConfig
 
 from ..config import CONFIG_DIR, load_config
+from ..faults import Fault, write_failure
 from ..training import build_module, train
 from ..utils.console import quiet_third_party
 
 log = logging.getLogger(__name__)
 
 __all__ = ["CONFIG_DIR", "build_module", "load_config", "main", "train"]
+
+
+def _in_multirun() -> bool:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
 
 
 @hydra.main(version_base="1.3", config_path=str(CONFIG_DIR), config_name="train")
@@ -34,6 +42,11 @@ def main(cfg: DictConfig) -> float | None:
     prepare_job()
     try:
         result = train(cfg)
+    except Fault as fault:  # docs/faults.md: one line, and the fault's exit status
+        log.error("%s", fault)
+        if _in_multirun():  # the sweeper records the job as failed and runs the others
+            raise
+        raise SystemExit(fault.exit_status) from fault
     except InstantiationException as error:  # report the user's error, not Hydra's wrapper
         cause = error.__cause__ or error
         if not isinstance(cause, FileNotFoundError | ValueError):
@@ -43,6 +56,12 @@ def main(cfg: DictConfig) -> float | None:
     except (FileNotFoundError, ValueError) as error:
         log.error("%s", error)
         raise SystemExit(2) from error
+    except OSError as error:
+        failure = write_failure(error)
+        if failure is None:
+            raise
+        log.error("%s", failure)
+        raise SystemExit(failure.exit_status) from error
     finally:
         finish_job()
     if rank_zero():  # once per job, not once per DDP process

@@ -12,13 +12,20 @@ It goes through the trainer's checkpoint IO (:class:`~globaldiff.utils.checkpoin
 in this project: a temporary file renamed into place) and is called on every rank, as
 ``Trainer.save_checkpoint`` requires under DDP; rank 0 writes it.
 
-With ``save_on_signal`` (``USR2``: the signal submitit and the ``hydra/launcher=slurm`` config send
-before a timeout or a preemption) it also writes ``last.ckpt`` when that signal arrives, at the end
-of the training step in progress, and then hands the signal on: to the handler that was there
-before (submitit's, which requeues the job), or, if there was none, to the signal's default
-action. submitit's own handler saves nothing, so without this the requeued job would lose every
-step since the last periodic save. Under DDP the ranks agree on the step to save at (one boolean
-all-reduce per step), since ``Trainer.save_checkpoint`` must be called on all of them.
+With ``save_on_signal`` it also writes ``last.ckpt`` when one of those signals arrives, at the
+end of the training step in progress (the model is mid-update when the signal comes), and then:
+- ``USR2`` (what submitit and the ``hydra/launcher=slurm`` config send before a timeout or a
+  preemption) is handed on: to the handler that was there before (submitit's, which requeues the
+  job), or, if there was none, to the signal's default action. submitit's own handler saves
+  nothing, so without this the requeued job would lose every step since the last periodic save;
+- ``TERM`` (what schedulers, ``kill`` and ``docker stop`` send) and ``INT`` (Ctrl+C) end the run
+  with status 128 + the signal's number (143, 130) and one line naming the saved step. Without
+  this, Lightning 2.6 stops on SIGTERM with status 0 and on Ctrl+C with status 1, saving neither:
+  the steps since the last periodic save are lost. A second Ctrl+C stops at once, unsaved.
+The handlers are installed when training starts (after Lightning's own SIGTERM handler, which they
+replace for the length of ``fit``) and put back when it ends. Under DDP the ranks agree on the step
+to save at (one boolean all-reduce per step), since ``Trainer.save_checkpoint`` must be called on
+all of them.
 """
 
 from __future__ import annotations
@@ -44,39 +51,63 @@ class LastCheckpoint(L.Callback):
         dirpath: str | Path,
         every_n_steps: int = 100,
         filename: str = "last.ckpt",
-        save_on_signal: str | None = None,
+        save_on_signal: str | list[str] | None = None,
     ):
         if every_n_steps < 0:
             raise ValueError(f"every_n_steps must be >= 0, got {every_n_steps}")
         self.path = Path(dirpath) / filename
         self.every_n_steps = int(every_n_steps)
         self._saved_step: int | None = None
-        self.signal = None
-        if save_on_signal:
-            name = save_on_signal.upper()
-            self.signal = getattr(signal, name if name.startswith("SIG") else f"SIG{name}", None)
-            if not isinstance(self.signal, signal.Signals):
-                raise ValueError(f"save_on_signal: no signal named {save_on_signal!r} (e.g. USR2)")
+        names = [save_on_signal] if isinstance(save_on_signal, str) else list(save_on_signal or [])
+        self.signals = []
+        for given in names:
+            name = str(given).upper()
+            found = getattr(signal, name if name.startswith("SIG") else f"SIG{name}", None)
+            if not isinstance(found, signal.Signals):
+                raise ValueError(
+                    f"save_on_signal: no signal named {given!r} (e.g. USR2, TERM, INT)"
+                )
+            self.signals.append(found)
         self._received: int | None = None
-        self._previous_handler = None
+        self._previous_handlers: dict[signal.Signals, object] = {}
         self._handing_on = False
 
-    def setup(self, trainer: L.Trainer, pl_module, stage: str) -> None:
-        if stage != "fit" or self.signal is None:
+    # Stops the run (status 128 + signum) after the save rather than handing the signal on.
+    STOPPING_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def on_train_start(self, trainer: L.Trainer, pl_module) -> None:
+        if not self.signals:
             return
         if threading.current_thread() is not threading.main_thread():
-            log.warning("not in the main thread: %s will not save last.ckpt", self.signal.name)
+            names = ", ".join(s.name for s in self.signals)
+            log.warning("not in the main thread: %s will not save last.ckpt", names)
             return
-        self._previous_handler = signal.signal(self.signal, self._on_signal)
+        for signum in self.signals:
+            if signal.getsignal(signum) is signal.SIG_IGN:
+                continue  # ignored by whoever started us (a background job's SIGINT): kept so
+            self._previous_handlers[signum] = signal.signal(signum, self._on_signal)
 
     def teardown(self, trainer: L.Trainer, pl_module, stage: str) -> None:
-        if stage == "fit" and self.signal is not None and self._previous_handler is not None:
-            signal.signal(self.signal, self._previous_handler)
-            self._previous_handler = None
+        if stage == "fit":
+            self._restore_handlers()
+
+    def _restore_handlers(self) -> None:
+        for signum, previous in self._previous_handlers.items():
+            if signal.getsignal(signum) == self._on_signal:  # not replaced by someone since
+                signal.signal(signum, previous if previous is not None else signal.SIG_DFL)
+        self._previous_handlers = {}
 
     def _on_signal(self, signum: int, frame) -> None:
+        if signum == signal.SIGINT and self._received == signum:
+            raise KeyboardInterrupt  # a second Ctrl+C: stop now, unsaved
         # Only a flag: the model is mid-update here; the step's end saves it whole.
         self._received = signum
+        if signum in self.STOPPING_SIGNALS:
+            log.warning(
+                "%s: saving last.ckpt at the end of this step, then stopping%s",
+                signal.Signals(signum).name,
+                " (Ctrl+C again: stop now, unsaved)" if signum == signal.SIGINT else "",
+            )
 
     def _signal_received(self, trainer: L.Trainer) -> bool:
         received = self._received is not None
@@ -85,15 +116,19 @@ class LastCheckpoint(L.Callback):
         return received
 
     def _hand_on(self, trainer: L.Trainer) -> None:
-        signum = self._received if self._received is not None else self.signal
-        previous = self._previous_handler
-        signal.signal(self.signal, previous if previous is not None else signal.SIG_DFL)
-        self._previous_handler = None
+        signum = self._received if self._received is not None else self.signals[0]
+        signum = signal.Signals(signum)
+        previous = self._previous_handlers.get(signum)
+        self._restore_handlers()
         self._received = None
         self._handing_on = False
-        log.info(
-            "%s: saved %s at step %d", signal.Signals(signum).name, self.path, trainer.global_step
-        )
+        log.info("%s: saved %s at step %d", signum.name, self.path, trainer.global_step)
+        if signum in self.STOPPING_SIGNALS:
+            log.error(
+                "stopped by %s after saving %s at step %d: resume with ckpt_path=last",
+                signum.name, self.path, trainer.global_step,
+            )  # fmt: skip
+            raise SystemExit(128 + int(signum))
         if callable(previous):
             previous(signum, None)  # submitit: requeue and exit
         elif previous in (signal.SIG_DFL, None):
@@ -132,7 +167,7 @@ class LastCheckpoint(L.Callback):
 
     def on_train_batch_end(self, trainer: L.Trainer, pl_module, outputs, batch, batch_idx) -> None:
         step = trainer.global_step
-        if self.signal is not None and not self._handing_on and self._signal_received(trainer):
+        if self.signals and not self._handing_on and self._signal_received(trainer):
             if not self._saved_this_step(trainer):
                 self._save(trainer)
             # Handed on when the next step starts (or fit ends): Lightning logs this step's

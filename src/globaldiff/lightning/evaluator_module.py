@@ -265,6 +265,9 @@ def load_evaluator(path: str | Path | None) -> EvaluatorModule | None:
 
     if is_weights_file(path):  # a shipped ruler (globaldiff.rulers), or one exported like it
         return load_module(EvaluatorModule, path)
+    from ..utils.checkpoint import check_checkpoint
+
+    check_checkpoint(path, "evaluator_ckpt_path")
     evaluator = EvaluatorModule.load_from_checkpoint(path, map_location="cpu").eval()
     evaluator.source = {"checkpoint": str(path)}
     return evaluator

@@ -33,6 +33,7 @@ from ..models.blocks import Normalizer
 from ..models.face import FaceTransformer
 from ..models.generator import CONDITION_PARTS, TwoStreamFlowNet
 from ..representation import MOTION_DIM, ROTATION_DIM, MotionRepresentation
+from ..utils.checkpoint import check_checkpoint
 from .optim import adamw, configured_optimizers, upgrade_legacy, warmup_config
 
 __all__ = [
@@ -249,6 +250,7 @@ class GlobalDiffModule(L.LightningModule):
             )
         use_ema = sampling.pop("use_ema", True)
         flow = {k: sampling.pop(k) for k in FLOW_SAMPLING_KEYS if k in sampling}
+        check_checkpoint(path, "ckpt_path")  # one line for a truncated or foreign file
         module = cls.load_from_checkpoint(path, **sampling, **kwargs)
         if flow:  # the sampler holds no weights: rebuilt over the loaded (and upgraded) settings
             module.flow = FlowMatching(**{**module.flow.config, **flow})
@@ -276,6 +278,7 @@ class GlobalDiffModule(L.LightningModule):
         if is_weights_file(path):  # the shipped quickstart VAE (globaldiff.rulers)
             vae = load_module(MotionVAEModule, path)
         else:
+            check_checkpoint(path, "vae_ckpt_path")
             vae = MotionVAEModule.load_from_checkpoint(path, map_location="cpu")
         self.attach_vae(vae, source=path)
 
@@ -391,6 +394,8 @@ class GlobalDiffModule(L.LightningModule):
 
     def _step(self, batch: MotionBatch, stage: str) -> torch.Tensor:
         terms = self.compute_losses(batch, train=stage == "train")
+        if stage == "train":
+            self.loss_terms = terms  # what NonFiniteGuard checks before the backward pass
         for name, value in terms.items():
             key = f"{stage}/loss" if name == "loss" else f"{stage}/loss_{name}"
             self.log(

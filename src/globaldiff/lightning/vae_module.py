@@ -250,6 +250,7 @@ class MotionVAEModule(L.LightningModule):
     # ------------------------------------------------------------------ Lightning hooks
     def training_step(self, batch: MotionBatch, batch_idx: int) -> torch.Tensor:
         terms = self.losses(batch, train=True)
+        self.loss_terms = terms  # what NonFiniteGuard checks before the backward pass
         size = batch["motion"].shape[0]
         self.log("train/loss", terms["loss"], prog_bar=True, batch_size=size)
         for name in ("loss_recon", "loss_velocity", "loss_position", "loss_kl"):

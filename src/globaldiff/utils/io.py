@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
+import json
 import os
 import shutil
 import socket
+import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -110,3 +113,35 @@ def atomic_directory(path: str | Path, replace: bool = False) -> Iterator[Path]:
         shutil.rmtree(retired, ignore_errors=True)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def file_lock(path: str | Path, wait: bool = True) -> Iterator[Path]:
+    """Hold an exclusive ``flock`` on ``path`` (created) for the block; yields ``path``.
+
+    ``wait``: block until the lock is free (a cache that one job builds and the others wait for);
+    otherwise raise ``BlockingIOError`` at once, with the holder's record (``{"pid", "host",
+    "since"}``, which this function writes into the file) as ``error.holder``. The lock is the
+    kernel's, so it ends with its process, also on ``kill -9``: a stale file never blocks anyone.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError as error:
+            handle.seek(0)
+            try:
+                error.holder = json.loads(handle.read() or "{}")
+            except json.JSONDecodeError:
+                error.holder = {}
+            raise
+        try:
+            handle.seek(0)
+            handle.truncate()
+            since = time.strftime("%Y-%m-%dT%H:%M:%S")
+            handle.write(json.dumps({"pid": os.getpid(), "host": _host(), "since": since}))
+            handle.flush()
+            yield path
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

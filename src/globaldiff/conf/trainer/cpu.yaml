@@ -17,5 +17,8 @@ gradient_clip_val: 1.0
 deterministic: false
 enable_progress_bar: true
 # Checkpoints are written to a temporary file and renamed: never half-written, even on kill -9.
+# The previous step's last.ckpt is kept as last-prev.ckpt, the fallback of ckpt_path=last when
+# last.ckpt is damaged (one checkpoint more on disk; [] keeps none). docs/faults.md.
 plugins:
   - _target_: globaldiff.utils.checkpoint.AtomicCheckpointIO
+    keep_previous: [last.ckpt]
