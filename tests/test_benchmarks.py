@@ -211,3 +211,41 @@ def test_training_compare_runs_both_commits_and_checks_their_step0_losses():
     assert _positive(result["speedup"])
     assert all(_positive(r["seconds_per_step"]) for rs in result["runs"].values() for r in rs)
     assert all(entry["self_ms_per_step"] >= 0 for p in result["profiles"].values() for entry in p)
+
+
+def test_official_network_benchmark_runs_the_three_sides(tmp_path):
+    """benchmarks/official_network.py with a stand-in for the reference's Scripts/ folder (the
+    port under the reference's names: the real one runs outside the project), at a tiny size."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scripts = tmp_path / "Scripts"
+    (scripts / "FM").mkdir(parents=True)
+    (scripts / "FM" / "Net.py").write_text(
+        "from globaldiff.models.official import OfficialPartsNet\n"
+        "class DiffusionDITNetPartsFixedExpressions2PostNorm(OfficialPartsNet):\n"
+        "    def __init__(self, hidden_size=384, num_layers=6):\n"
+        "        super().__init__(width=hidden_size, depth=num_layers)\n"
+        "    def forward(self, x, t, **kw):\n"
+        "        return super().forward(x, t, kw['hubert'], kw['pid'], kw['seed_poses'],\n"
+        "                               expressions=kw['expressions'])\n"
+    )
+    (scripts / "SMPLXConfig.py").write_text(
+        "import numpy as np\ndef GetBodyPartIndices(part, method):\n    return np.arange(6)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / "official_network.py"),
+         "--reference-python", sys.executable, "--reference-scripts", str(scripts),
+         "--threads", "1", "--rounds", "1", "--repeats", "1", "--batch", "2", "--width", "128",
+         "--depth", "1"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = done.stdout.splitlines()
+    assert "width 128, depth 1" in lines[0] and "1 threads" in lines[0]
+    for side in ("reference", "port", "project"):
+        assert any(
+            line.strip().startswith(f"{side}:") and "x the reference" in line for line in lines
+        )

@@ -18,7 +18,7 @@ GROUPS = {
     "metrics": ["default"],
     "pretrain": ["default"],
     "representation": ["global", "local"],
-    "model": ["small", "paper"],
+    "model": ["small", "paper", "official", "official_small"],
     "task": ["quickstart", "generator", "vae", "evaluator"],
     "trainer": ["cpu", "gpu", "ddp", "ddp_sim", "multinode"],
     "logger": ["csv", "tensorboard", "wandb", "many", "none"],

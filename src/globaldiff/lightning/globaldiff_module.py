@@ -29,9 +29,10 @@ from ..data.windows import MotionBatch
 from ..flow import JOINS, FlowMatching, overlap_windows, savgol_smooth, stream_windows
 from ..kinematics import matrix_to_rot6d, rot6d_to_matrix
 from ..losses import ConstraintLosses
+from ..models import GENERATOR_NETWORKS, generator_architecture
 from ..models.blocks import Normalizer
 from ..models.face import FaceTransformer
-from ..models.generator import CONDITION_PARTS, TwoStreamFlowNet
+from ..models.generator import CONDITION_PARTS
 from ..representation import MOTION_DIM, ROTATION_DIM, MotionRepresentation
 from ..utils.checkpoint import check_checkpoint
 from .optim import adamw, configured_optimizers, upgrade_legacy, warmup_config
@@ -105,7 +106,9 @@ class GlobalDiffModule(L.LightningModule):
     """Train and sample the GlobalDiff generator (and its face branch).
 
     Args:
-        network: the two-stream flow network (built from ``network_config`` when reloading).
+        network: the flow network: the project's two-stream :class:`TwoStreamFlowNet` or the
+            authors' :class:`~globaldiff.models.official.OfficialPartsNet` (built from
+            ``network_config`` and ``network_architecture`` when reloading).
         face: the face branch, or ``None`` to train the body only.
         losses: the constraint losses and their weights.
         representation: ``"global"`` (the paper) or ``"local"`` (the ablation).
@@ -139,7 +142,7 @@ class GlobalDiffModule(L.LightningModule):
 
     def __init__(
         self,
-        network: TwoStreamFlowNet | None = None,
+        network: nn.Module | None = None,
         face: FaceTransformer | None = None,
         losses: ConstraintLosses | None = None,
         representation: str = "global",
@@ -158,6 +161,7 @@ class GlobalDiffModule(L.LightningModule):
         smoothing_polyorder: int = 2,
         join: str = "average",
         network_config: dict[str, Any] | None = None,
+        network_architecture: str | None = None,
         face_config: dict[str, Any] | None = None,
         loss_weights: dict[str, Any] | None = None,
         flow_config: dict[str, Any] | None = None,
@@ -175,7 +179,9 @@ class GlobalDiffModule(L.LightningModule):
             network_config = {**network_config, "expression_dim": 0, "droppable": CONDITION_PARTS}
             loss_weights = {"geodesic": 0.0, "merge_anchors": False, **(loss_weights or {})}
         # Rebuild from plain configs when loaded from a checkpoint (the modules are not pickled).
-        network = network if network is not None else TwoStreamFlowNet(**network_config)
+        if network is None:  # a checkpoint: those before the official network name none
+            network = GENERATOR_NETWORKS[network_architecture or "two_stream"](**network_config)
+        network_architecture = generator_architecture(network)
         if face is None and face_config is not None:
             face = FaceTransformer(**face_config)
         losses = losses if losses is not None else ConstraintLosses(**(loss_weights or {}))

@@ -23,7 +23,13 @@ from torch import nn
 from ..representation import MOTION_DIM
 from .blocks import AdaLNBlock, RecordsArguments, sinusoidal_encoding
 
-__all__ = ["CONDITION_PARTS", "GeneratorCondition", "TwoStreamFlowNet", "body_hand_split"]
+__all__ = [
+    "CONDITION_PARTS",
+    "FlowNetwork",
+    "GeneratorCondition",
+    "TwoStreamFlowNet",
+    "body_hand_split",
+]
 
 # The parts of the condition that classifier-free guidance can drop.
 CONDITION_PARTS = ("audio", "speaker", "seed")
@@ -76,7 +82,48 @@ class _Stream(nn.Module):
         return self.output(self.final_norm(h) * (1 + scale) + shift)
 
 
-class TwoStreamFlowNet(RecordsArguments, nn.Module):
+class FlowNetwork(nn.Module):
+    """What every generator network is to :class:`~globaldiff.lightning.GlobalDiffModule`:
+    ``condition`` encodes what stays fixed over one window's solver steps (audio, speaker, seed,
+    expressions; ``drop`` marks the samples whose ``droppable`` parts guidance drops), ``denoise``
+    predicts ``x1`` from ``x_t`` at time ``t``, and ``forward`` is both. Subclasses set
+    ``expression_dim`` and ``droppable``."""
+
+    expression_dim: int = 0
+    droppable: tuple[str, ...] = ()
+
+    def condition(self, audio, speaker, seed, drop=None, expressions=None):
+        raise NotImplementedError
+
+    def denoise(self, x_t: torch.Tensor, t: torch.Tensor, condition) -> torch.Tensor:
+        raise NotImplementedError
+
+    def check_expressions(self, expressions: torch.Tensor | None) -> None:
+        """Refuse expressions of another width than the network takes (or none where it needs them)."""
+        if self.expression_dim and (
+            expressions is None or expressions.shape[-1] != self.expression_dim
+        ):
+            raise ValueError(
+                f"this network takes {self.expression_dim} expression channels per frame, got "
+                f"{None if expressions is None else tuple(expressions.shape)}"
+            )
+
+    def forward(
+        self,
+        x_t: torch.Tensor,
+        t: torch.Tensor,
+        audio: torch.Tensor,
+        speaker: torch.Tensor,
+        seed: torch.Tensor,
+        drop: torch.Tensor | None = None,
+        expressions: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """``x_t (B, T, 333)``, ``t (B,)``, ``audio (B, T, F)``, ``speaker (B,)``, ``seed (B, S,
+        333)`` -> ``x1_hat (B, T, 333)``."""
+        return self.denoise(x_t, t, self.condition(audio, speaker, seed, drop, expressions))
+
+
+class TwoStreamFlowNet(RecordsArguments, FlowNetwork):
     """``x1_hat = f(x_t, t, audio, speaker, seed)``, all motion in normalised space ``(B, T, 333)``.
 
     Args:
@@ -150,13 +197,7 @@ class TwoStreamFlowNet(RecordsArguments, nn.Module):
         frames = audio.shape[1]
         if frames > self.max_frames:
             raise ValueError(f"windows of {frames} frames exceed max_frames={self.max_frames}")
-        if self.expression_dim and (
-            expressions is None or expressions.shape[-1] != self.expression_dim
-        ):
-            raise ValueError(
-                f"this network takes {self.expression_dim} expression channels per frame, got "
-                f"{None if expressions is None else tuple(expressions.shape)}"
-            )
+        self.check_expressions(expressions)
         audio_h = self.audio_proj(audio)
         speaker_h = self.speaker_embedding(speaker)
         positions = self.positions.to(audio_h.dtype)  # the network may run in bfloat16
@@ -189,15 +230,3 @@ class TwoStreamFlowNet(RecordsArguments, nn.Module):
         body = self.body(inputs, condition.audio, cond, condition.memory)
         hands = self.hands(inputs, condition.audio, cond, condition.memory)
         return body_hand_merge(body, hands)
-
-    def forward(
-        self,
-        x_t: torch.Tensor,
-        t: torch.Tensor,
-        audio: torch.Tensor,
-        speaker: torch.Tensor,
-        seed: torch.Tensor,
-        drop: torch.Tensor | None = None,
-        expressions: torch.Tensor | None = None,
-    ) -> torch.Tensor:
-        return self.denoise(x_t, t, self.condition(audio, speaker, seed, drop, expressions))

@@ -1,0 +1,291 @@
+"""The authors' generator network, ported: ``DiffusionDITNetPartsFixedExpressions2PostNorm``.
+
+The network that ``Scripts/FM/TrainFixedExpressions.py`` of the official repository (github
+Xiangyue-Zhang/GlobalDiff, ``Scripts/FM/Net.py``) trains, written here from its reference and
+checked against it (``tests/models/test_official.py``, on a fixture that the reference produced
+outside the project). Its parameter names are the reference's, so a state dict that the official
+script saved loads as it is (:func:`load_official_state_dict`).
+
+How it differs from the project's :class:`~globaldiff.models.generator.TwoStreamFlowNet`
+(docs/official-recipe.md, row 13):
+
+- two streams, hands (joints 25-54) and body (the official order: upper body
+  ``3, 6, 9, 12-21``, lower body ``0, 1, 2, 4, 5, 7, 8, 10, 11`` and the root translation, then
+  the face joints ``22-24``), each reading its own part, the whole noisy frame with the face
+  expressions, and the audio, fused by one linear layer;
+- post-norm adaLN blocks with gates: ``x = LN(x + g * Attn(x * (1 + s) + b))``, then the same
+  with a 2x GELU feed-forward; before them, the first ``seed_frames`` tokens (and only those)
+  cross-attend, ungated, to the seed frames, which a gated, modulated feed-forward refines;
+- the flow time enters as ``Linear(1 -> width)`` on the raw ``t`` (no sinusoids), concatenated
+  with a 64-d speaker MLP of the one-hot id; speaker 0 is the null id of classifier-free guidance
+  (what the official script trains with the pid zeroed);
+- interleaved sin/cos positional encodings (``positional_encodings``' ``PositionalEncoding1D``)
+  added to the stream tokens and to the seed tokens;
+- no final norm: a linear layer per stream writes its part back into the 333 channels.
+
+Paper size (width 384, 6 blocks per stream, 8 heads, 1024-d audio) has 43.1M parameters, the
+reference's count (the project's network: 46.4M).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..representation import MOTION_DIM
+from .blocks import RecordsArguments, attend
+from .generator import FlowNetwork
+
+__all__ = [
+    "BODY_CHANNELS",
+    "HAND_CHANNELS",
+    "OfficialCondition",
+    "OfficialPartsNet",
+    "load_official_state_dict",
+]
+
+STYLE_DIM = 64  # the official speaker embedding's width
+
+
+def _rot6d_channels(joints: list[int]) -> list[int]:
+    return [6 * j + k for j in joints for k in range(6)]
+
+
+# The official part order (SMPLXConfig.GetBodyPartIndices of the reference, rot6d): what each
+# stream reads and writes, in the order its input and output layers expect.
+HAND_CHANNELS = _rot6d_channels(list(range(25, 55)))
+BODY_CHANNELS = (
+    _rot6d_channels([3, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21])  # upper
+    + _rot6d_channels([0, 1, 2, 4, 5, 7, 8, 10, 11])  # lower
+    + [330, 331, 332]  # root translation (the official lower part's tail)
+    + _rot6d_channels([22, 23, 24])  # face joints: jaw, eyes
+)
+
+
+def interleaved_positions(frames: int, width: int, device=None) -> torch.Tensor:
+    """``PositionalEncoding1D(width)`` of ``positional_encodings``: ``(frames, width)`` with sin and
+    cos interleaved, frequencies ``10000^(-2i / width)``."""
+    channels = 2 * ((width + 1) // 2)
+    inv_freq = 1.0 / (10000 ** (torch.arange(0, channels, 2, device=device).float() / channels))
+    angles = torch.arange(frames, device=device, dtype=torch.float32)[:, None] * inv_freq
+    return torch.stack((angles.sin(), angles.cos()), dim=-1).flatten(-2)[:, :width]
+
+
+class _StyleEmbedding(nn.Module):
+    def __init__(self, num_speakers: int, dim: int) -> None:
+        super().__init__()
+        self.mlp = nn.Sequential(
+            nn.Linear(num_speakers, dim * 2), nn.SiLU(), nn.Linear(dim * 2, dim)
+        )
+
+    def forward(self, one_hot: torch.Tensor) -> torch.Tensor:
+        return self.mlp(one_hot)
+
+
+class PostNormSeedBlock(nn.Module):
+    """``DiTBlock2PostNorm``: seed cross-attention on the first ``seed_frames`` tokens, then
+    post-norm, gated adaLN self-attention and feed-forward. ``x (B, T, D)``, ``seed (B, S, D)``,
+    ``cond (B, D)`` -> ``(B, T, D)``."""
+
+    def __init__(self, width: int, heads: int, seed_frames: int, dropout: float = 0.0) -> None:
+        super().__init__()
+        self.ln1 = nn.LayerNorm(width, elementwise_affine=False)
+        self.ln2 = nn.LayerNorm(width, elementwise_affine=False)
+        self.mlp = nn.Sequential(nn.SiLU(), nn.Linear(width, width * 9))
+        self.attn = nn.MultiheadAttention(width, heads, dropout=dropout, batch_first=True)
+        self.ff = nn.Sequential(nn.Linear(width, width * 2), nn.GELU(), nn.Linear(width * 2, width))
+        nn.init.zeros_(self.mlp[-1].weight)  # adaLN-Zero: every gate starts closed
+        nn.init.zeros_(self.mlp[-1].bias)
+        self.ln_seed_poses = nn.LayerNorm(width, elementwise_affine=False)
+        self.ff_seed_poses = nn.Sequential(
+            nn.Linear(width, width), nn.GELU(), nn.Linear(width, width)
+        )
+        self.cross_attn = nn.MultiheadAttention(width, heads, dropout=dropout, batch_first=True)
+        self.seed_frames = seed_frames
+
+    def forward(self, x: torch.Tensor, seed: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        modulation = self.mlp(cond)[:, None].chunk(9, dim=-1)
+        gate1, scale1, shift1, gate2, scale2, shift2, gate3, scale3, shift3 = modulation
+        seed = seed + gate3 * self.ff_seed_poses(
+            torch.addcmul(shift3, self.ln_seed_poses(seed), 1 + scale3)
+        )
+        head = x[:, : self.seed_frames]
+        x = torch.cat((head + attend(self.cross_attn, head, seed), x[:, self.seed_frames :]), dim=1)
+        h = torch.addcmul(shift1, x, 1 + scale1)
+        x = self.ln1(x + gate1 * attend(self.attn, h, h))
+        h = torch.addcmul(shift2, x, 1 + scale2)
+        return self.ln2(x + gate2 * self.ff(h))
+
+
+@dataclass
+class OfficialCondition:
+    """What stays fixed across the solver steps of one window."""
+
+    audio: torch.Tensor  # (B, T, D) projected audio
+    style: torch.Tensor  # (B, 64) speaker embedding (the null id's where dropped)
+    seed_hand: torch.Tensor  # (B, S, D) projected hand seed + positions
+    seed_body: torch.Tensor  # (B, S, D)
+    expressions: torch.Tensor | None  # (B, T, E)
+
+
+class OfficialPartsNet(RecordsArguments, FlowNetwork):
+    """``x1_hat = f(x_t, t, audio, speaker, seed, expressions)`` as the official network computes
+    it; the same interface as :class:`~globaldiff.models.generator.TwoStreamFlowNet` (``condition``
+    once per window, ``denoise`` per solver step), on frames ``(B, T, 333)``.
+
+    Args:
+        audio_dim: audio feature channels (1024: WavLM/HuBERT-large, the official input).
+        num_speakers: one-hot size (31: BEAT2 ids 1-30; 0 is the null id of guidance).
+        width, depth, heads: per stream (official: 384, 6, 8).
+        seed_frames: the seed frames and the tokens that attend to them (8).
+        expression_dim: face expression channels concatenated to the noisy frame (100; 0: none).
+        droppable: what guidance drops; the official network can drop the speaker alone.
+        dropout: attention dropout (0, the official; ``nn.MultiheadAttention``'s default).
+    """
+
+    def __init__(
+        self,
+        audio_dim: int = 1024,
+        num_speakers: int = 31,
+        width: int = 384,
+        depth: int = 6,
+        heads: int = 8,
+        seed_frames: int = 8,
+        expression_dim: int = 100,
+        droppable: tuple[str, ...] | list[str] = ("speaker",),
+        dropout: float = 0.0,
+    ) -> None:
+        super().__init__()
+        if tuple(droppable) != ("speaker",):
+            raise ValueError(
+                "the official network drops the speaker alone for guidance (its null id 0): "
+                f"droppable must be [speaker], got {list(droppable)}"
+            )
+        if width <= STYLE_DIM:
+            raise ValueError(f"width must exceed the {STYLE_DIM}-d speaker embedding, got {width}")
+        self.width, self.num_speakers, self.seed_frames = width, num_speakers, seed_frames
+        self.expression_dim, self.droppable = expression_dim, tuple(droppable)
+        frame_dim = MOTION_DIM + expression_dim
+        self.in_hand = nn.Linear(len(HAND_CHANNELS), width)
+        self.in_body = nn.Linear(len(BODY_CHANNELS), width)
+        self.in_x_hand = nn.Linear(frame_dim, width)
+        self.in_x_body = nn.Linear(frame_dim, width)
+        self.hand_fuse = nn.Linear(width * 3, width)
+        self.body_fuse = nn.Linear(width * 3, width)
+        self.transformer_hand = nn.ModuleList(
+            PostNormSeedBlock(width, heads, seed_frames, dropout) for _ in range(depth)
+        )
+        self.transformer_body = nn.ModuleList(
+            PostNormSeedBlock(width, heads, seed_frames, dropout) for _ in range(depth)
+        )
+        self.hand = nn.Linear(width, len(HAND_CHANNELS))
+        self.body = nn.Linear(width, len(BODY_CHANNELS))
+        self.time_embed = nn.Sequential(
+            nn.Linear(1, width), nn.SiLU(), nn.Linear(width, width - STYLE_DIM)
+        )
+        self.style_embed = _StyleEmbedding(num_speakers, STYLE_DIM)
+        self.seed_prj_hand = nn.Linear(len(HAND_CHANNELS), width)
+        self.seed_prj_body = nn.Linear(len(BODY_CHANNELS), width)
+        self.hubert_prj = nn.Sequential(
+            nn.Linear(audio_dim, width), nn.SiLU(), nn.Linear(width, width)
+        )
+        self.register_buffer("hand_channels", torch.tensor(HAND_CHANNELS), persistent=False)
+        self.register_buffer("body_channels", torch.tensor(BODY_CHANNELS), persistent=False)
+
+    def condition(
+        self,
+        audio: torch.Tensor,
+        speaker: torch.Tensor,
+        seed: torch.Tensor,
+        drop: torch.Tensor | None = None,
+        expressions: torch.Tensor | None = None,
+    ) -> OfficialCondition:
+        """``audio (B, T, F)``, ``speaker (B,)``, ``seed (B, S, 333)``, ``expressions (B, T, E)``;
+        ``drop (B,)`` bool: those samples get the null speaker id 0."""
+        self.check_expressions(expressions)
+        if seed.shape[1] < self.seed_frames:
+            raise ValueError(
+                f"the network needs {self.seed_frames} seed frames, got {seed.shape[1]}"
+            )
+        if drop is not None:
+            speaker = torch.where(drop, torch.zeros_like(speaker), speaker)
+        dtype = audio.dtype
+        style = self.style_embed(F.one_hot(speaker, num_classes=self.num_speakers).to(dtype))
+        seed = seed[:, : self.seed_frames]
+        positions = interleaved_positions(self.seed_frames, self.width, seed.device).to(dtype)
+        return OfficialCondition(
+            audio=self.hubert_prj(audio),
+            style=style,
+            seed_hand=self.seed_prj_hand(seed[..., self.hand_channels]) + positions,
+            seed_body=self.seed_prj_body(seed[..., self.body_channels]) + positions,
+            expressions=expressions.to(dtype) if self.expression_dim else None,
+        )
+
+    def denoise(
+        self, x_t: torch.Tensor, t: torch.Tensor, condition: OfficialCondition
+    ) -> torch.Tensor:
+        """``x_t (B, T, 333)``, ``t (B,)`` in [0, 1] -> ``x1_hat (B, T, 333)``."""
+        frame = x_t
+        if condition.expressions is not None:
+            frame = torch.cat((x_t, condition.expressions), dim=-1)
+        positions = interleaved_positions(x_t.shape[1], self.width, x_t.device).to(x_t.dtype)
+        hand = self.hand_fuse(
+            torch.cat((self.in_hand(x_t[..., self.hand_channels]), self.in_x_hand(frame),
+                       condition.audio), dim=-1)
+        ) + positions  # fmt: skip
+        body = self.body_fuse(
+            torch.cat((self.in_body(x_t[..., self.body_channels]), self.in_x_body(frame),
+                       condition.audio), dim=-1)
+        ) + positions  # fmt: skip
+        cond = torch.cat((self.time_embed(t.reshape(-1, 1).to(x_t.dtype)), condition.style), dim=-1)
+        for block in self.transformer_hand:
+            hand = block(hand, condition.seed_hand, cond)
+        for block in self.transformer_body:
+            body = block(body, condition.seed_body, cond)
+        out = x_t.new_zeros(x_t.shape)
+        out[..., self.hand_channels] = self.hand(hand)
+        out[..., self.body_channels] = self.body(body)
+        return out
+
+
+# Buffers of the reference that this port computes instead (PositionalEncoding1D's frequencies).
+_REFERENCE_ONLY = ("pos_enc.penc.inv_freq",)
+
+
+def load_official_state_dict(
+    net: OfficialPartsNet, state_dict: dict[str, Any], source: str
+) -> None:
+    """Load a state dict of the official network (as ``torch.save(net.state_dict())`` or a DDP
+    ``module.``-prefixed one wrote it) into ``net``; raise ``ValueError`` naming ``source``, the
+    architecture and the first mismatched tensors when it does not fit. Nothing is half-loaded:
+    the shapes are checked before any tensor is copied."""
+    state = {k.removeprefix("module."): v for k, v in state_dict.items()}
+    state = {k: v for k, v in state.items() if k not in _REFERENCE_ONLY}
+    own = net.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
+    wrong = [
+        f"{k}: {tuple(state[k].shape)} in the file, {tuple(own[k].shape)} expected"
+        for k in own
+        if k in state and tuple(state[k].shape) != tuple(own[k].shape)
+    ]
+    if missing or unexpected or wrong:
+        parts = []
+        if wrong:
+            parts.append("; ".join(wrong[:3]))
+        if missing:
+            parts.append(f"missing {', '.join(missing[:3])}" + (" ..." if len(missing) > 3 else ""))
+        if unexpected:
+            parts.append(
+                f"unexpected {', '.join(unexpected[:3])}" + (" ..." if len(unexpected) > 3 else "")
+            )
+        raise ValueError(
+            f"{source} does not fit the official DiffusionDITNetPartsFixedExpressions2PostNorm "
+            f"(width {net.width}, {len(net.transformer_hand)} blocks per stream): "
+            + ". ".join(parts)
+        )
+    net.load_state_dict(state)

@@ -1,0 +1,135 @@
+"""The ported official network against the reference's outputs (``tests/fixtures/official``,
+made outside the project by ``make_network_fixture.py``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from globaldiff.models.official import (
+    BODY_CHANNELS,
+    HAND_CHANNELS,
+    OfficialPartsNet,
+    load_official_state_dict,
+)
+
+from ..metrics.emage_weights import seeded_state
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "official" / "network.npz"
+
+
+@pytest.fixture(scope="module")
+def reference():
+    with np.load(FIXTURE) as data:
+        return {k: data[k] for k in data.files} | {"meta": json.loads(str(data["meta"]))}
+
+
+def _seeded_net(meta) -> OfficialPartsNet:
+    built = meta["constructor"]
+    net = OfficialPartsNet(width=built["hidden_size"], depth=built["num_layers"]).eval()
+    state = seeded_state(meta["layout"], meta["seed"], {})
+    state["pos_enc.penc.inv_freq"] = torch.zeros(
+        built["hidden_size"] // 2
+    )  # the reference's buffer
+    load_official_state_dict(net, state, "the fixture")
+    return net
+
+
+def test_the_parts_are_the_references(reference):
+    parts = reference["meta"]["part_channels"]
+    assert parts["hand"] == HAND_CHANNELS
+    assert parts["upper"] + parts["lower"] + parts["face_joints"] == BODY_CHANNELS
+    assert sorted(HAND_CHANNELS + BODY_CHANNELS) == list(range(333))
+
+
+def test_outputs_match_the_reference(reference):
+    net = _seeded_net(reference["meta"])
+    tensors = {k: torch.from_numpy(reference[k]) for k in ("x_t", "audio", "seed", "expressions")}
+    speaker = torch.from_numpy(reference["speaker"]).long()
+    with torch.no_grad():
+        for t, expected in zip(reference["times"], reference["outputs"], strict=True):
+            out = net(
+                tensors["x_t"], torch.full((2,), float(t)), tensors["audio"], speaker,
+                tensors["seed"], expressions=tensors["expressions"],
+            )  # fmt: skip
+            np.testing.assert_allclose(out.numpy(), expected, atol=1e-5, rtol=1e-5)
+
+
+def test_a_dropped_speaker_is_the_null_id(reference):
+    net = _seeded_net(reference["meta"])
+    args = [torch.from_numpy(reference[k]) for k in ("x_t",)]
+    x_t = args[0]
+    t = torch.full((2,), 0.5)
+    audio, seed = torch.from_numpy(reference["audio"]), torch.from_numpy(reference["seed"])
+    expressions = torch.from_numpy(reference["expressions"])
+    with torch.no_grad():
+        dropped = net(
+            x_t, t, audio, torch.tensor([2, 5]), seed, torch.tensor([True, True]), expressions
+        )
+        null = net(x_t, t, audio, torch.tensor([0, 0]), seed, expressions=expressions)
+    torch.testing.assert_close(dropped, null)
+
+
+def test_a_mismatched_state_dict_is_named_and_nothing_is_loaded(reference):
+    net = _seeded_net(reference["meta"])
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    wrong = OfficialPartsNet(width=192, depth=2).state_dict()
+    with pytest.raises(
+        ValueError,
+        match=r"ckpt.pt does not fit the official .*in_hand.weight: "
+        r"\(192, 180\) in the file, \(128, 180\) expected",
+    ):
+        load_official_state_dict(net, wrong, "ckpt.pt")
+    for key, value in net.state_dict().items():
+        torch.testing.assert_close(value, before[key])
+
+
+def test_a_ddp_saved_state_dict_loads(reference):
+    source = _seeded_net(reference["meta"])
+    net = OfficialPartsNet(width=128, depth=2)
+    load_official_state_dict(net, {f"module.{k}": v for k, v in source.state_dict().items()}, "x")
+    for key, value in net.state_dict().items():
+        torch.testing.assert_close(value, source.state_dict()[key])
+
+
+def test_paper_size_parameter_count():
+    net = OfficialPartsNet()
+    assert sum(p.numel() for p in net.parameters()) == 43_081_293  # the reference's, counted there
+
+
+def test_model_official_small_runs_the_quickstart_and_reloads(tmp_path):
+    """The quickstart pipeline (training, evaluation, results) with the authors' network at the
+    quickstart's width; its checkpoint rebuilds the same network for generation."""
+    from globaldiff.lightning.globaldiff_module import GlobalDiffModule
+    from globaldiff.training import train
+
+    from ..configs import FAST, compose_config
+
+    cfg = compose_config(tmp_path, ["model=official_small", *FAST, "task.render_clip=false"])
+    result = train(cfg)
+    assert json.loads((tmp_path / "run" / "results.json").read_text())["splits"]["test"]["fgd"] > 0
+    module = GlobalDiffModule.load_for_sampling(result["last_ckpt"], map_location="cpu")
+    assert (
+        isinstance(module.network, OfficialPartsNet)
+        and module.hparams.network_architecture == "official"
+    )
+    assert isinstance(module.ema, OfficialPartsNet)
+
+
+def test_model_official_trains_at_paper_width(tmp_path):
+    from globaldiff.training import train
+
+    from ..configs import FAST, compose_config
+
+    cfg = compose_config(
+        tmp_path,
+        ["task=generator", "model=official", "loss.latent=0", *FAST, "trainer.max_steps=2",
+         "data.batch_size=2", "trainer.val_check_interval=2"],
+    )  # fmt: skip
+    result = train(cfg)
+    assert all(v == v for v in result["metrics"].values())  # finite: NonFiniteGuard would stop it
+    assert result["metrics"]["train/loss"] > 0
