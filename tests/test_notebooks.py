@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from .conftest import SHARED_DATA
+
 NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 
@@ -31,6 +33,8 @@ def execute(notebook: Path) -> None:
 @pytest.mark.parametrize("data", ["default", "synthetic"])
 def test_data_notebook_executes(data, tmp_path, monkeypatch):
     """``default`` uses ../shared/data when present; ``synthetic`` forces the offline corpus."""
+    if data == "default" and not (SHARED_DATA / "beat2_mini").is_dir():
+        pytest.skip("no ../shared/data here: the default case would run the synthetic one again")
     monkeypatch.setenv("GLOBALDIFF_NOTEBOOK_OUT", str(tmp_path))
     monkeypatch.setenv("GLOBALDIFF_NOTEBOOK_FAST", "1")
     monkeypatch.delenv("GLOBALDIFF_CKPT", raising=False)

@@ -131,15 +131,20 @@ def test_ddp_sim_multirun_trains_each_job_on_two_processes_over_all_data(tmp_pat
         assert (job / "train_ddp_process_1.log").is_file()
 
 
-def test_single_ddp_sim_run_leaves_one_run_directory(tmp_path):
+def test_single_ddp_sim_run_leaves_one_run_directory_and_its_final_state(tmp_path):
+    """One ddp_sim run: one run directory, both ranks trained, and last.ckpt at the last step
+    though it is off the validation grid (7 steps, validation every 5)."""
     run_dir = tmp_path / "outputs" / "one"
     run_train(
         ["trainer=ddp_sim", "task=generator", "loss.latent=0", f"hydra.run.dir={run_dir}",
-         "+callbacks.coverage._target_=globaldiff.lightning.coverage.TrainingCoverage", *FAST],
+         "+callbacks.coverage._target_=globaldiff.lightning.coverage.TrainingCoverage", *FAST,
+         "trainer.max_steps=7", "trainer.max_epochs=-1", "trainer.val_check_interval=5"],
         tmp_path,
     )  # fmt: skip
     assert [p.name for p in (tmp_path / "outputs").iterdir()] == ["one"]
     assert len(list((run_dir / "coverage").glob("rank*.json"))) == 2
+    state = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=False)
+    assert state["global_step"] == 7
 
 
 def test_optuna_sweep_runs_trials_on_the_returned_metric(tmp_path):
@@ -205,17 +210,6 @@ def test_periodic_last_checkpoint_at_a_validation_step_keeps_best_selection(tmp_
     assert result["best_ckpt"], "no best checkpoint: the validations' top-k saves were skipped"
     best = torch.load(result["best_ckpt"], weights_only=False)["global_step"]
     assert best == min(val, key=val.get)
-
-
-def test_last_checkpoint_is_the_final_state_under_ddp_sim(tmp_path):
-    run_dir = tmp_path / "outputs" / "ddp"
-    run_train(
-        ["trainer=ddp_sim", "task=vae", f"hydra.run.dir={run_dir}", *FAST,
-         "trainer.max_steps=7", "trainer.max_epochs=-1", "trainer.val_check_interval=5"],
-        tmp_path,
-    )  # fmt: skip
-    state = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=False)
-    assert state["global_step"] == 7
 
 
 def test_the_evaluated_checkpoint_is_a_switch():
