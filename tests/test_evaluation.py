@@ -119,8 +119,11 @@ def test_evaluate_samples_with_other_settings_on_request(tmp_path, checkpoints):
     assert official["jitter"] < plain["jitter"]  # the window filter smooths the motion
 
 
-def _write_predictions(folder: Path, recordings, names: str = "{}", noise: float = 0.0):
-    """The split's true motion as BEAT2 npz files (optionally with rotation noise)."""
+def _write_predictions(
+    folder: Path, recordings, names: str = "{}", noise: float = 0.0, frames=None
+):
+    """The split's true motion as BEAT2 npz files (optionally with rotation noise; ``frames``:
+    a function of a recording's length giving how many frames to write)."""
     import numpy as np
     import torch
 
@@ -129,12 +132,14 @@ def _write_predictions(folder: Path, recordings, names: str = "{}", noise: float
     folder.mkdir(parents=True, exist_ok=True)
     gen = torch.Generator().manual_seed(0)
     for recording in recordings:
-        poses, trans = MotionRepresentation("global").to_axis_angle(recording["motion"].double())
+        kept = len(recording["motion"]) if frames is None else frames(len(recording["motion"]))
+        motion = recording["motion"][:kept].double()
+        poses, trans = MotionRepresentation("global").to_axis_angle(motion)
         poses = poses + noise * torch.randn(poses.shape, generator=gen, dtype=poses.dtype)
         np.savez(
             folder / (names.format(recording["id"]) + ".npz"), poses=poses.numpy().astype(
-                np.float32), trans=trans.numpy(), expressions=recording["expressions"].numpy(),
-            mocap_frame_rate=np.array(30),
+                np.float32), trans=trans.numpy(),
+            expressions=recording["expressions"][:kept].numpy(), mocap_frame_rate=np.array(30),
         )  # fmt: skip
 
 
@@ -169,6 +174,37 @@ def test_motion_files_of_any_method_are_scored(tmp_path, checkpoints, val_record
     assert same["fgd"] == pytest.approx(0.0, abs=1e-3)
     assert noisy["fgd"] > same["fgd"] + 1e-3 and noisy["jitter"] > 2 * same["jitter"]
     assert set(same) >= EVAL_KEYS - {"ckpt_path"}
+
+
+def _official_length(frames: int, window: int = 60, seed: int = 8) -> int:
+    """What the official test script writes for a recording of ``frames``: its first window, then
+    ``window - seed`` new frames per window, ``60 + 52 (n - 1)``, as many windows as fit."""
+    windows = 1 + (frames - window) // (window - seed)
+    return window + (window - seed) * (windows - 1)
+
+
+def test_the_authors_outputs_are_scored_on_speaker_2(tmp_path, checkpoints):
+    """best_pid_2 (docs/official-release.md), on a synthetic stand-in: res_<id>.npz of speaker 2's
+    test recordings at the official script's length, scored by globaldiff-eval pred_dir= on the
+    common prefix of each recording."""
+    from hydra.utils import instantiate
+
+    from globaldiff.cli.eval import evaluate
+
+    cfg = compose_config(checkpoints["root"] / "data", [*FAST, "data.speakers=[2]"])
+    data = instantiate(cfg.data, representation="global", audio=instantiate(cfg.audio))
+    data.setup("test")
+    recordings = data.recordings("test")
+    assert recordings and {int(r["id"].split("_")[0]) for r in recordings} == {2}
+    _write_predictions(tmp_path / "best_pid_2", recordings, names="res_{}", frames=_official_length)
+    cfg = _eval_config(tmp_path, checkpoints, ["split=test", "data.speakers=[2]"])
+    cfg.ckpt_path, cfg.pred_dir = None, str(tmp_path / "best_pid_2")
+    scored = evaluate(cfg)
+    lengths = {r["id"]: _official_length(len(r["motion"])) for r in recordings}
+    assert scored["frames_scored"] == lengths
+    assert all(len(r["motion"]) - 52 < lengths[r["id"]] <= len(r["motion"]) for r in recordings)
+    assert scored["num_sequences"] == len(recordings)
+    assert scored["fgd"] == pytest.approx(0.0, abs=1e-3)  # their motion is the truth here
 
 
 def test_motion_files_without_an_evaluator_still_get_every_other_metric(
