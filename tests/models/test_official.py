@@ -133,3 +133,51 @@ def test_model_official_trains_at_paper_width(tmp_path):
     result = train(cfg)
     assert all(v == v for v in result["metrics"].values())  # finite: NonFiniteGuard would stop it
     assert result["metrics"]["train/loss"] > 0
+
+
+FACE_FIXTURE = FIXTURE.with_name("face.npz")
+
+
+@pytest.mark.parametrize("packed", ["best.pt", "best.zip"])
+def test_the_face_model_matches_the_reference_from_its_released_file(tmp_path, packed):
+    """SimpleSpeechModel: seeded weights in the reference's layout, written as the release has
+    them (best.zip holding best.pt) and read by the loader a user's file goes through."""
+    import zipfile
+
+    from globaldiff.models.official import load_official_face_model
+
+    with np.load(FACE_FIXTURE) as data:
+        reference = {k: data[k] for k in data.files}
+    meta = json.loads(str(reference["meta"]))
+    state = seeded_state(meta["layout"], meta["seed"], {})
+    state["pos_enc.penc.inv_freq"] = torch.zeros(32)  # the reference's buffer, ignored
+    torch.save(state, tmp_path / "best.pt")
+    path = tmp_path / "best.pt"
+    if packed == "best.zip":
+        path = tmp_path / "best.zip"
+        with zipfile.ZipFile(path, "w") as archive:
+            archive.write(tmp_path / "best.pt", "best.pt")
+    model = load_official_face_model(path, width=meta["constructor"]["feature_dim"])
+    assert not any(p.requires_grad for p in model.parameters()) and not model.training
+    with torch.no_grad():
+        out = model(torch.from_numpy(reference["audio"]), torch.from_numpy(reference["speaker"]))
+    np.testing.assert_allclose(out.numpy(), reference["expressions"], atol=1e-5, rtol=1e-5)
+
+
+def test_a_bad_face_model_file_is_one_line(tmp_path):
+    from globaldiff.models.official import load_official_face_model
+
+    with pytest.raises(
+        FileNotFoundError, match="official face model not found: .*SimpleSpeechModel"
+    ):
+        load_official_face_model(tmp_path / "best.zip")
+    (tmp_path / "junk.pt").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="cannot read .*junk.pt as the official face model"):
+        load_official_face_model(tmp_path / "junk.pt")
+    torch.save(OfficialPartsNet(width=128, depth=1).state_dict(), tmp_path / "net.pt")
+    with pytest.raises(
+        ValueError,
+        match=r"net.pt does not fit the official SimpleSpeechModel "
+        r"\(width 512, 4 decoder layers\): missing transformer_",
+    ):
+        load_official_face_model(tmp_path / "net.pt")

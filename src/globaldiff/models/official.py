@@ -30,6 +30,7 @@ reference's count (the project's network: 46.4M).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -44,7 +45,9 @@ __all__ = [
     "BODY_CHANNELS",
     "HAND_CHANNELS",
     "OfficialCondition",
+    "OfficialFaceModel",
     "OfficialPartsNet",
+    "load_official_face_model",
     "load_official_state_dict",
 ]
 
@@ -133,6 +136,8 @@ class OfficialCondition:
 
 
 class OfficialPartsNet(RecordsArguments, FlowNetwork):
+    REFERENCE = "DiffusionDITNetPartsFixedExpressions2PostNorm"
+
     """``x1_hat = f(x_t, t, audio, speaker, seed, expressions)`` as the official network computes
     it; the same interface as :class:`~globaldiff.models.generator.TwoStreamFlowNet` (``condition``
     once per window, ``denoise`` per solver step), on frames ``(B, T, 333)``.
@@ -196,6 +201,9 @@ class OfficialPartsNet(RecordsArguments, FlowNetwork):
         self.register_buffer("hand_channels", torch.tensor(HAND_CHANNELS), persistent=False)
         self.register_buffer("body_channels", torch.tensor(BODY_CHANNELS), persistent=False)
 
+    def describe(self) -> str:
+        return f"width {self.width}, {len(self.transformer_hand)} blocks per stream"
+
     def condition(
         self,
         audio: torch.Tensor,
@@ -256,13 +264,11 @@ class OfficialPartsNet(RecordsArguments, FlowNetwork):
 _REFERENCE_ONLY = ("pos_enc.penc.inv_freq",)
 
 
-def load_official_state_dict(
-    net: OfficialPartsNet, state_dict: dict[str, Any], source: str
-) -> None:
-    """Load a state dict of the official network (as ``torch.save(net.state_dict())`` or a DDP
-    ``module.``-prefixed one wrote it) into ``net``; raise ``ValueError`` naming ``source``, the
-    architecture and the first mismatched tensors when it does not fit. Nothing is half-loaded:
-    the shapes are checked before any tensor is copied."""
+def load_official_state_dict(net: nn.Module, state_dict: dict[str, Any], source: str) -> None:
+    """Load a state dict of an official network (as ``torch.save(net.state_dict())`` or a DDP
+    ``module.``-prefixed one wrote it) into its port ``net``; raise ``ValueError`` naming
+    ``source``, the architecture and the first mismatched tensors when it does not fit. Nothing is
+    half-loaded: the names and shapes are checked before any tensor is copied."""
     state = {k.removeprefix("module."): v for k, v in state_dict.items()}
     state = {k: v for k, v in state.items() if k not in _REFERENCE_ONLY}
     own = net.state_dict()
@@ -284,8 +290,87 @@ def load_official_state_dict(
                 f"unexpected {', '.join(unexpected[:3])}" + (" ..." if len(unexpected) > 3 else "")
             )
         raise ValueError(
-            f"{source} does not fit the official DiffusionDITNetPartsFixedExpressions2PostNorm "
-            f"(width {net.width}, {len(net.transformer_hand)} blocks per stream): "
+            f"{source} does not fit the official {net.REFERENCE} ({net.describe()}): "
             + ". ".join(parts)
         )
     net.load_state_dict(state)
+
+
+class OfficialFaceModel(RecordsArguments, nn.Module):
+    """The authors' face model, ``SimpleSpeechModel`` (``Scripts/FM/Net.py``): 100 FLAME expression
+    coefficients per frame from the audio features and the speaker, frozen in their training of
+    the generator (``TrainFixedExpressions.py``), whose streams read its expressions.
+
+    The audio features and a 64-d speaker MLP (of the one-hot id) are mapped to ``width``, given
+    interleaved positions and run through a pre-norm ``nn.TransformerDecoder`` (``depth`` layers,
+    ``heads`` heads, feed-forward 2x, ReLU) that attends to its own input as memory; a linear layer
+    (zero at init) gives the expressions. ``audio (B, T, F)``, ``speaker (B,)`` -> ``(B, T, 100)``.
+    """
+
+    REFERENCE = "SimpleSpeechModel"
+
+    def __init__(
+        self,
+        audio_dim: int = 1024,
+        num_speakers: int = 31,
+        width: int = 512,
+        depth: int = 4,
+        heads: int = 4,
+        expression_dim: int = 100,
+        dropout: float = 0.1,
+    ) -> None:
+        super().__init__()
+        self.num_speakers, self.width = num_speakers, width
+        layer = nn.TransformerDecoderLayer(
+            d_model=width, nhead=heads, dim_feedforward=2 * width, dropout=dropout,
+            batch_first=True, norm_first=True,
+        )  # fmt: skip
+        self.transformer_decoder = nn.TransformerDecoder(layer, num_layers=depth)
+        self.audio_feature_map = nn.Linear(audio_dim + STYLE_DIM, width)
+        self.vertice_map_r = nn.Linear(width, expression_dim)
+        nn.init.zeros_(self.vertice_map_r.weight)
+        nn.init.zeros_(self.vertice_map_r.bias)
+        self.style_embed = _StyleEmbedding(num_speakers, STYLE_DIM)
+
+    def describe(self) -> str:
+        return f"width {self.width}, {len(self.transformer_decoder.layers)} decoder layers"
+
+    def forward(self, audio: torch.Tensor, speaker: torch.Tensor) -> torch.Tensor:
+        one_hot = F.one_hot(speaker, num_classes=self.num_speakers).to(audio.dtype)
+        style = self.style_embed(one_hot)[:, None].expand(-1, audio.shape[1], -1)
+        h = self.audio_feature_map(torch.cat((audio, style), dim=-1))
+        h = h + interleaved_positions(h.shape[1], self.width, h.device).to(h.dtype)
+        return self.vertice_map_r(self.transformer_decoder(h, h))
+
+
+def load_official_face_model(path: str | Path, **config: Any) -> OfficialFaceModel:
+    """The frozen face model of the official release, from its ``best.pt`` or the ``best.zip``
+    that holds it (``Scripts/FM/ckpt/split/SimpleSpeechModel/``), in eval mode. ``config``: other
+    constructor settings than the official ones. One clear error for a missing, unreadable or
+    mismatched file."""
+    import io
+    import zipfile
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"official face model not found: {path} (Scripts/FM/ckpt/split/SimpleSpeechModel/"
+            "best.zip of the official repository, or the best.pt inside it)"
+        )
+    source: Any = path
+    if zipfile.is_zipfile(path):
+        with zipfile.ZipFile(path) as archive:
+            members = [n for n in archive.namelist() if n.endswith(".pt")]
+            if len(members) == 1 and not any(n.endswith("data.pkl") for n in archive.namelist()):
+                source = io.BytesIO(archive.read(members[0]))  # best.zip holding best.pt
+    try:
+        state = torch.load(source, map_location="cpu", weights_only=True)
+    except Exception as error:
+        raise ValueError(
+            f"cannot read {path} as the official face model's state dict: {error}"
+        ) from error
+    if not isinstance(state, dict):
+        raise ValueError(f"{path} holds a {type(state).__name__}, not a state dict")
+    model = OfficialFaceModel(**config)
+    load_official_state_dict(model, state, str(path))
+    return model.requires_grad_(False).eval()
