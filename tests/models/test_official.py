@@ -181,3 +181,37 @@ def test_a_bad_face_model_file_is_one_line(tmp_path):
         r"\(width 512, 4 decoder layers\): missing transformer_",
     ):
         load_official_face_model(tmp_path / "net.pt")
+
+
+VAE_FIXTURE = FIXTURE.with_name("vae.npz")
+
+
+def _positive_variances(state):
+    # as make_network_fixture.py: BatchNorm variances drawn like biases made positive
+    return {k: (v.abs() + 0.5 if k.endswith("running_var") else v) for k, v in state.items()}
+
+
+@pytest.mark.parametrize(("name", "pools"), [("vae2", 1), ("vae3", 2)])
+def test_the_vae_encoders_match_the_reference_from_a_released_file(tmp_path, name, pools):
+    """MaskedVAE2 / MaskedVAE3: the means and log-variances of encode(), as the official L_m
+    reads them, from a best.pt in the reference's layout (decoder and all)."""
+    from globaldiff.models.official import load_official_vae_encoder
+
+    with np.load(VAE_FIXTURE) as data:
+        reference = {k: data[k] for k in data.files}
+    meta = json.loads(str(reference["meta"]))[name]
+    state = _positive_variances(seeded_state(meta["layout"], meta["seed"], {}))
+    for key in [k for k in state if k.endswith("running_var")]:
+        state[key.replace("running_var", "num_batches_tracked")] = torch.tensor(0)
+    state["E.pe.penc.inv_freq"] = torch.zeros(128)  # the reference's buffer, ignored
+    assert any(k.startswith("D.") for k in state)  # the decoder is in the file, and skipped
+    torch.save(state, tmp_path / "best.pt")
+    encoder = load_official_vae_encoder(tmp_path / "best.pt", pools=pools)
+    assert not encoder.training and not any(p.requires_grad for p in encoder.parameters())
+    with torch.no_grad():
+        mean, logvar = encoder(torch.from_numpy(reference["frames"]))
+    np.testing.assert_allclose(mean.numpy(), reference[f"{name}_mean"], atol=1e-5, rtol=1e-5)
+    np.testing.assert_allclose(logvar.numpy(), reference[f"{name}_logvar"], atol=1e-5, rtol=1e-5)
+    # the other VAE's file is refused, naming a mismatched tensor
+    with pytest.raises(ValueError, match=r"best.pt does not fit the official MaskedVAE"):
+        load_official_vae_encoder(tmp_path / "best.pt", pools=3 - pools)

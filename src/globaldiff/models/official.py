@@ -47,8 +47,10 @@ __all__ = [
     "OfficialCondition",
     "OfficialFaceModel",
     "OfficialPartsNet",
+    "OfficialVAEEncoder",
     "load_official_face_model",
     "load_official_state_dict",
+    "load_official_vae_encoder",
 ]
 
 STYLE_DIM = 64  # the official speaker embedding's width
@@ -260,17 +262,24 @@ class OfficialPartsNet(RecordsArguments, FlowNetwork):
         return out
 
 
-# Buffers of the reference that this port computes instead (PositionalEncoding1D's frequencies).
-_REFERENCE_ONLY = ("pos_enc.penc.inv_freq",)
+# Buffers of the reference that the ports compute instead (PositionalEncoding1D's frequencies).
+_REFERENCE_ONLY_SUFFIX = "penc.inv_freq"
 
 
 def load_official_state_dict(net: nn.Module, state_dict: dict[str, Any], source: str) -> None:
     """Load a state dict of an official network (as ``torch.save(net.state_dict())`` or a DDP
     ``module.``-prefixed one wrote it) into its port ``net``; raise ``ValueError`` naming
     ``source``, the architecture and the first mismatched tensors when it does not fit. Nothing is
-    half-loaded: the names and shapes are checked before any tensor is copied."""
+    half-loaded: the names and shapes are checked before any tensor is copied. The parts of the
+    file that the port leaves out on purpose (``net.UNUSED_PREFIXES``: a VAE's decoder) are
+    skipped."""
+    skipped = tuple(getattr(net, "UNUSED_PREFIXES", ()))
     state = {k.removeprefix("module."): v for k, v in state_dict.items()}
-    state = {k: v for k, v in state.items() if k not in _REFERENCE_ONLY}
+    state = {
+        k: v
+        for k, v in state.items()
+        if not k.endswith(_REFERENCE_ONLY_SUFFIX) and not (skipped and k.startswith(skipped))
+    }
     own = net.state_dict()
     missing = [k for k in own if k not in state]
     unexpected = [k for k in state if k not in own]
@@ -343,34 +352,129 @@ class OfficialFaceModel(RecordsArguments, nn.Module):
         return self.vertice_map_r(self.transformer_decoder(h, h))
 
 
-def load_official_face_model(path: str | Path, **config: Any) -> OfficialFaceModel:
-    """The frozen face model of the official release, from its ``best.pt`` or the ``best.zip``
-    that holds it (``Scripts/FM/ckpt/split/SimpleSpeechModel/``), in eval mode. ``config``: other
-    constructor settings than the official ones. One clear error for a missing, unreadable or
-    mismatched file."""
+def _read_released_state(path: str | Path, what: str, where: str) -> dict[str, Any]:
+    """The state dict in a released ``.pt`` file, or in the one ``.pt`` of a released ``.zip``
+    (``best.zip`` holding ``best.pt``); one clear error for a missing or unreadable file."""
     import io
     import zipfile
 
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(
-            f"official face model not found: {path} (Scripts/FM/ckpt/split/SimpleSpeechModel/"
-            "best.zip of the official repository, or the best.pt inside it)"
-        )
+        raise FileNotFoundError(f"{what} not found: {path} ({where} of the official repository)")
     source: Any = path
     if zipfile.is_zipfile(path):
         with zipfile.ZipFile(path) as archive:
-            members = [n for n in archive.namelist() if n.endswith(".pt")]
-            if len(members) == 1 and not any(n.endswith("data.pkl") for n in archive.namelist()):
+            names = archive.namelist()
+            members = [n for n in names if n.endswith(".pt")]
+            if len(members) == 1 and not any(n.endswith("data.pkl") for n in names):
                 source = io.BytesIO(archive.read(members[0]))  # best.zip holding best.pt
     try:
         state = torch.load(source, map_location="cpu", weights_only=True)
     except Exception as error:
-        raise ValueError(
-            f"cannot read {path} as the official face model's state dict: {error}"
-        ) from error
+        raise ValueError(f"cannot read {path} as the {what}'s state dict: {error}") from error
     if not isinstance(state, dict):
         raise ValueError(f"{path} holds a {type(state).__name__}, not a state dict")
+    return state
+
+
+def load_official_face_model(path: str | Path, **config: Any) -> OfficialFaceModel:
+    """The frozen face model of the official release, from its ``best.pt`` or the ``best.zip``
+    that holds it (``Scripts/FM/ckpt/split/SimpleSpeechModel/``), in eval mode. ``config``: other
+    constructor settings than the official ones. One clear error for a missing, unreadable or
+    mismatched file."""
+    state = _read_released_state(
+        path, "official face model", "Scripts/FM/ckpt/split/SimpleSpeechModel/best.zip, or the "
+        "best.pt inside it",
+    )  # fmt: skip
     model = OfficialFaceModel(**config)
     load_official_state_dict(model, state, str(path))
     return model.requires_grad_(False).eval()
+
+
+def load_official_vae_encoder(path: str | Path, pools: int, **config: Any) -> OfficialVAEEncoder:
+    """The frozen encoder of one of the official masked VAEs from its ``best.pt``
+    (``Scripts/VAE/ckpt/split/global/MaskedVAE2-HorizonFlip/`` with ``pools=1``,
+    ``MaskedVAE3-HorizonFlip/`` with ``pools=2``), in eval mode."""
+    name = "MaskedVAE2" if pools == 1 else "MaskedVAE3"
+    state = _read_released_state(
+        path, f"official {name}", f"Scripts/VAE/ckpt/split/global/{name}-HorizonFlip/best.pt"
+    )
+    model = OfficialVAEEncoder(pools=pools, **config)
+    load_official_state_dict(model, state, str(path))
+    return model.requires_grad_(False).eval()
+
+
+class _ResBlock1D(nn.Module):
+    """``BasicBlocks.ResBlock1D`` of the reference: BN-SiLU-conv twice, plus the input."""
+
+    def __init__(self, channels: int, kernel_size: int = 3) -> None:
+        super().__init__()
+        self.bn1 = nn.BatchNorm1d(channels)
+        self.bn2 = nn.BatchNorm1d(channels)
+        self.conv1 = nn.Conv1d(channels, channels, kernel_size, padding=kernel_size // 2)
+        self.conv2 = nn.Conv1d(channels, channels, kernel_size, padding=kernel_size // 2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # (B, C, T)
+        h = self.conv1(F.silu(self.bn1(x)))
+        return x + self.conv2(F.silu(self.bn2(h)))
+
+
+class _VAEEncoderBody(nn.Module):
+    def __init__(self, width: int, latent_dim: int, pools: int, depth: int, heads: int) -> None:
+        super().__init__()
+        self.in_prj = nn.Linear(width, width)
+        blocks: list[nn.Module] = []
+        per_pool = 3 if pools == 1 else 2  # MaskedVAE2: 3 blocks then a pool; MaskedVAE3: 2, 2
+        for _ in range(pools):
+            blocks += [_ResBlock1D(width) for _ in range(per_pool)]
+            blocks.append(nn.MaxPool1d(2, stride=2))
+        self.resnets = nn.Sequential(*blocks)
+        layer = nn.TransformerEncoderLayer(
+            width, heads, width * 4, batch_first=True, norm_first=False
+        )
+        self.encoders = nn.TransformerEncoder(layer, num_layers=depth, enable_nested_tensor=False)
+        self.out_prj = nn.Linear(width, 2 * latent_dim)
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        h = self.resnets(self.in_prj(h).transpose(1, 2)).transpose(1, 2)
+        h = h + interleaved_positions(h.shape[1], h.shape[-1], h.device).to(h.dtype)
+        return self.out_prj(self.encoders(h))
+
+
+class OfficialVAEEncoder(RecordsArguments, nn.Module):
+    """The encoder of one of the authors' two masked VAEs behind ``L_m`` (``Scripts/VAE/VAE.py``):
+    ``MaskedVAE2`` (``pools=1``: latents at half the frame rate) or ``MaskedVAE3`` (``pools=2``: a
+    quarter), as ``TrainFixedExpressions.py`` uses them: ``encode`` of raw frames, the means.
+
+    ``in_prj`` (333 -> 256), then ``E``: a linear layer, residual 1-D conv blocks with max-pooling,
+    interleaved positions, a post-norm ``nn.TransformerEncoder`` (6 layers, 8 heads, feed-forward
+    4x) and a linear layer to the mean and log-variance (128 each). The decoder ``D`` and the
+    mask token of the released file are not needed for ``L_m`` and are skipped on loading.
+    ``frames (B, T, 333)`` -> ``mean, logvar (B, T / 2**pools, 128)``.
+    """
+
+    UNUSED_PREFIXES = ("D.", "mask_val")
+
+    def __init__(
+        self,
+        pools: int = 1,
+        in_channels: int = MOTION_DIM,
+        width: int = 256,
+        latent_dim: int = 128,
+        depth: int = 6,
+        heads: int = 8,
+    ) -> None:
+        super().__init__()
+        if pools not in (1, 2):
+            raise ValueError(f"pools must be 1 (MaskedVAE2) or 2 (MaskedVAE3), got {pools}")
+        self.pools = pools
+        self.REFERENCE = "MaskedVAE2" if pools == 1 else "MaskedVAE3"
+        self.in_prj = nn.Linear(in_channels, width)
+        self.E = _VAEEncoderBody(width, latent_dim, pools, depth, heads)
+
+    def describe(self) -> str:
+        return f"its encoder, {2**self.pools}x down-sampling"
+
+    def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, logvar = self.E(self.in_prj(frames)).chunk(2, dim=-1)
+        return mean, logvar
