@@ -515,6 +515,13 @@ def _wait_for_step(run_dir: Path, process: subprocess.Popen, step: int, timeout:
     pytest.fail("timed out waiting for the run to train")
 
 
+def _default_signals() -> None:
+    # A job started in the background by a non-interactive shell (a CI script's `&`) inherits an
+    # ignored SIGINT, which the run then rightly keeps ignoring: the test's run gets the default.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize(("signum", "status"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_sigterm_and_sigint_save_last_ckpt_and_exit_non_zero(tmp_path, signum, status):
     """Rows: SIGTERM and SIGINT mid-step."""
@@ -525,11 +532,16 @@ def test_sigterm_and_sigint_save_last_ckpt_and_exit_non_zero(tmp_path, signum, s
                         "callbacks.last_checkpoint.every_n_steps=0",
                         f"hydra.run.dir={run_dir}"]),
         cwd=tmp_path, env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True,
+        text=True, preexec_fn=_default_signals,
     )  # fmt: skip
-    _wait_for_step(run_dir, process, 3, 300)
-    process.send_signal(signum)
-    out, err = process.communicate(timeout=120)
+    try:
+        _wait_for_step(run_dir, process, 3, 300)
+        process.send_signal(signum)
+        out, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:  # never leave a training behind
+            process.kill()
+            process.communicate()
     said = out + err
     assert process.returncode == status, said[-3000:]
     name = signal.Signals(signum).name
