@@ -207,6 +207,31 @@ def test_the_authors_outputs_are_scored_on_speaker_2(tmp_path, checkpoints):
     assert scored["fgd"] == pytest.approx(0.0, abs=1e-3)  # their motion is the truth here
 
 
+def test_a_checkpoint_of_the_official_script_is_scored_on_the_same_ruler(tmp_path, checkpoints):
+    """``globaldiff-eval ckpt_path=<epoch_N of the official script>`` samples it with the official
+    sampler and scores it with the same evaluator as a project checkpoint; audio features of
+    another width than it was trained on are refused before any data is read."""
+    from globaldiff.cli.eval import evaluate
+
+    from .official_files import write_official_checkpoint, write_official_clone
+
+    clone = write_official_clone(tmp_path / "GlobalDiff", face={})
+    cfg = _eval_config(tmp_path, checkpoints, ["max_sequences=2"])
+    cfg.ckpt_path = str(write_official_checkpoint(clone))
+    results = evaluate(cfg)
+    assert results["fgd"] > 0 and results["num_sequences"] == 2
+    assert results["evaluator"] == str(checkpoints["evaluator"])
+    assert results["sampling"]["solver"] == "reinterpolate" and not results["sampling"]["use_ema"]
+    wide = write_official_clone(tmp_path / "GlobalDiff-wavlm", audio_dim=1024, face={})
+    cfg.ckpt_path = str(write_official_checkpoint(wide, audio_dim=1024, epoch=39))
+    with pytest.raises(
+        ValueError,
+        match=r"epoch_39 was trained on 1024-d audio features \(WavLM-large for the official "
+        r"releases\), but audio=LibrosaFeatures gives 67",
+    ):
+        evaluate(cfg)
+
+
 def test_motion_files_without_an_evaluator_still_get_every_other_metric(
     tmp_path, checkpoints, val_recordings, caplog
 ):

@@ -246,3 +246,28 @@ def test_command_line(generator_ckpt, tmp_path):
     )
     assert bad.returncode == 2
     assert "unknown speaker 17" in bad.stderr + bad.stdout
+
+
+def test_a_checkpoint_of_the_official_script_writes_motion(tmp_path, monkeypatch):
+    """``globaldiff-generate ckpt_path=<epoch_N of the official script>``: the network at its
+    size, the face model found beside it; the audio encoder given (the checkpoint records none)."""
+    from globaldiff.cli.generate import generate
+    from globaldiff.data.beat2 import load_beat2_motion
+
+    from .official_files import write_official_checkpoint, write_official_clone
+
+    monkeypatch.delenv("GLOBALDIFF_WAVLM_DIR", raising=False)
+    path = write_official_checkpoint(write_official_clone(tmp_path / "GlobalDiff", face={}))
+    write_speech(tmp_path / "in" / "x.wav", 2.5)
+    common = [f"ckpt_path={path}", f"speech_path={tmp_path / 'in'}", "speaker=2",
+              f"out_dir={tmp_path / 'out'}", "render=false", "progress=false"]  # fmt: skip
+    with pytest.raises(ValueError, match=r"epoch_19 is a checkpoint of the official script, which "
+                       r"records no audio encoder; it was trained on 67-d features"):  # fmt: skip
+        generate(compose_config(tmp_path, common, config_name="generate"))
+    cfg = compose_config(
+        tmp_path, [*common, "audio_encoder={_target_: globaldiff.data.audio.LibrosaFeatures}"],
+        config_name="generate",
+    )  # fmt: skip
+    written = generate(cfg)["outputs"][0]["npz"]
+    motion = load_beat2_motion(written, expected_fps=30)
+    assert motion.num_frames == 75 and np.isfinite(motion.poses).all()

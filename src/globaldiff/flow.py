@@ -90,11 +90,14 @@ class FlowMatching:
         steps: int | None = None,
         solver: str | None = None,
         seed: torch.Tensor | None = None,
+        x0: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Integrate from noise of ``shape`` ``(B, T, D)``; returns the sample at ``t = 1``.
 
         ``seed`` ``(B, S, D)``, in the network's space, is what every prediction's first ``S``
-        frames are blended towards (``seed_blend``); ``None``: no blending.
+        frames are blended towards (``seed_blend``); ``None``: no blending. ``x0``: the initial
+        noise ``shape`` (``None``: drawn from ``generator``), e.g. to follow another sampler from
+        the same noise.
         """
         steps, solver = steps or self.steps, solver or self.solver
         if solver not in self.SOLVERS:
@@ -107,7 +110,10 @@ class FlowMatching:
                 x1_hat[:, :frames] = torch.lerp(x1_hat[:, :frames], seed.to(x1_hat.dtype), weight)
                 return x1_hat
 
-        x0 = torch.randn(shape, device=device, generator=generator)
+        if x0 is None:
+            x0 = torch.randn(shape, device=device, generator=generator)
+        elif tuple(x0.shape) != tuple(shape):
+            raise ValueError(f"x0 has shape {tuple(x0.shape)}, the sample {tuple(shape)}")
         batch, dt = shape[0], 1.0 / steps
 
         def at(time: float) -> torch.Tensor:

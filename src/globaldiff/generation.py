@@ -115,10 +115,15 @@ class SpeechToMotion:
 
     @classmethod
     def from_checkpoint(
-        cls, path: str | Path, sampling: dict[str, Any] | None = None, **kwargs: Any
+        cls,
+        path: str | Path,
+        sampling: dict[str, Any] | None = None,
+        official: dict[str, Any] | None = None,
+        **kwargs: Any,
     ) -> SpeechToMotion:
         """``sampling``: other generation settings than the checkpoint's (filter, joins, solver;
-        see ``GlobalDiffModule.load_for_sampling``)."""
+        see ``GlobalDiffModule.load_for_sampling``); ``official``: where the released face model
+        of a checkpoint of the official script lies (``repo``, ``face``)."""
         from .faults import CheckpointUnreadable
         from .lightning import GlobalDiffModule
 
@@ -129,7 +134,9 @@ class SpeechToMotion:
                 "task=generator run writes checkpoints/last.ckpt)"
             )
         try:
-            module = GlobalDiffModule.load_for_sampling(path, sampling, map_location="cpu")
+            module = GlobalDiffModule.load_for_sampling(
+                path, sampling, official=official, map_location="cpu"
+            )
         except CheckpointUnreadable as error:  # what is wrong with the file, in its words
             raise ValueError(
                 f"cannot load {path} as a GlobalDiff generator: {error.reason}"
@@ -146,6 +153,14 @@ class SpeechToMotion:
         from hydra.utils import instantiate
 
         config = self.module.hparams.get("audio_config")
+        if not config and self.module.hparams.get("official_checkpoint"):
+            raise ValueError(
+                f"{self.module.hparams.official_checkpoint} is a checkpoint of the official script, "
+                "which records no audio encoder; it was trained on "
+                f"{self.module.network.config['audio_dim']}-d features (WavLM-large for the "
+                "released runs): set GLOBALDIFF_WAVLM_DIR=<local WavLM-large folder>, or give "
+                "audio_encoder= (a conf/audio config)"
+            )
         if not config:
             raise ValueError(
                 "this checkpoint does not record its audio encoder (trained before it was saved); "

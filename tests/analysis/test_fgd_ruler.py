@@ -1,5 +1,5 @@
-"""The FGD ruler's self-check on a small evaluator trained here: FGD rises with the noise, a still
-pose lands far away, and ``globaldiff-analyze fgd-ruler`` writes its CSV and PNG."""
+"""The FGD ruler's self-check on the shipped evaluator: FGD rises with the noise, a still pose
+lands far away, and ``globaldiff-analyze fgd-ruler`` writes its CSV and PNG."""
 
 from __future__ import annotations
 
@@ -7,28 +7,17 @@ import csv
 
 import pytest
 
-from globaldiff.cli.train import train
-
 from ..configs import FAST, compose_config
-
-# Long enough that the autoencoder has learnt the motion (not the 4 steps of FAST).
-EVALUATOR = [
-    "task=evaluator",
-    *FAST,
-    "trainer.max_steps=300",
-    "trainer.max_epochs=-1",
-    "trainer.val_check_interval=100",
-    "trainer.check_val_every_n_epoch=null",
-    "model.evaluator.width=64",
-]
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    root = tmp_path_factory.mktemp("ruler")
-    cfg = compose_config(root / "evaluator", EVALUATOR)
-    result = train(cfg)
-    return root, result["last_ckpt"]
+    """The shipped FGD evaluator of the synthetic corpus (globaldiff.rulers): the ruler every
+    synthetic figure is measured with, on the test corpus (another draw of the same motion)."""
+    from globaldiff.rulers import RULER_DIR
+
+    (evaluator,) = RULER_DIR.glob("evaluator-*.pt")
+    return tmp_path_factory.mktemp("ruler"), str(evaluator)
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,7 @@ GROUPS = {
     "pretrain": ["default"],
     "representation": ["global", "local"],
     "model": ["small", "paper", "official", "official_small"],
+    "model/face": ["small", "paper", "official"],
     "task": ["quickstart", "generator", "vae", "evaluator"],
     "trainer": ["cpu", "gpu", "ddp", "ddp_sim", "multinode"],
     "logger": ["csv", "tensorboard", "wandb", "many", "none"],

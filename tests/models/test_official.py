@@ -96,6 +96,41 @@ def test_a_ddp_saved_state_dict_loads(reference):
         torch.testing.assert_close(value, source.state_dict()[key])
 
 
+SAMPLER_FIXTURE = FIXTURE.with_name("sampler.npz")
+
+
+def test_the_sampler_follows_the_official_one_from_the_same_noise(reference):
+    """Five re-interpolating steps with seed blending (``flow.solver=reinterpolate``,
+    ``seed_blend=0.5``) from the reference's noise give the ``x1`` of the official test script's
+    own sampling loop (run on the same seeded network outside the project). The official loop
+    re-interpolates without the training path's ``sigma_min``, so the match is at
+    ``sigma_min=0``; the default's 1e-3 moves ``x1`` by little more than that."""
+    from globaldiff.flow import FlowMatching
+
+    with np.load(SAMPLER_FIXTURE) as data:
+        window = {k: torch.from_numpy(data[k]) for k in data.files if k != "meta"}
+        assert json.loads(str(data["meta"]))["steps"] == 5
+    net = _seeded_net(reference["meta"])
+    with torch.no_grad():
+        condition = net.condition(
+            window["audio"], window["speaker"], window["seed"], expressions=window["expressions"]
+        )
+
+        def sample(sigma_min):
+            flow = FlowMatching(
+                sigma_min=sigma_min, steps=5, solver="reinterpolate", seed_blend=0.5
+            )
+            return flow.sample(
+                lambda x_t, t: net.denoise(x_t, t, condition), tuple(window["noise"].shape),
+                seed=window["seed"], x0=window["noise"],
+            )  # fmt: skip
+
+        x1 = sample(0.0)
+        default = sample(1.0e-3)
+    np.testing.assert_allclose(x1.numpy(), window["x1"].numpy(), atol=1e-5, rtol=1e-5)
+    assert 0 < (default - x1).abs().max() < 1e-2
+
+
 def test_paper_size_parameter_count():
     net = OfficialPartsNet()
     assert sum(p.numel() for p in net.parameters()) == 43_081_293  # the reference's, counted there
@@ -168,7 +203,7 @@ def test_a_bad_face_model_file_is_one_line(tmp_path):
     from globaldiff.models.official import load_official_face_model
 
     with pytest.raises(
-        FileNotFoundError, match="official face model not found: .*SimpleSpeechModel"
+        FileNotFoundError, match="official face file not found: .*best.zip .*SimpleSpeechModel"
     ):
         load_official_face_model(tmp_path / "best.zip")
     (tmp_path / "junk.pt").write_bytes(b"junk")

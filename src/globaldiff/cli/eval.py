@@ -85,6 +85,25 @@ def _resolve_pretrained(cfg: DictConfig) -> str | None:
     return evaluator
 
 
+def check_audio_features(generator, audio, ckpt_path: str) -> None:
+    """Refuse audio features of another width than the generator was trained on (the data's
+    features would not fit its audio projection, or would mean something else)."""
+    expected = generator.network.config["audio_dim"]
+    if audio.dim == expected:
+        return
+    trained = generator.hparams.get("audio_config") or {}
+    hint = trained.get("_target_", "").rsplit(".", 1)[-1] or (
+        "WavLM-large for the official releases"
+        if generator.hparams.get("official_checkpoint")
+        else "unknown"
+    )
+    raise ValueError(
+        f"{ckpt_path} was trained on {expected}-d audio features ({hint}), but audio="
+        f"{type(audio).__name__} gives {audio.dim}: evaluate with the features it was trained on "
+        "(audio=wavlm audio.model_dir=<local WavLM-large folder> for 1024-d features)"
+    )
+
+
 def _check_request(cfg: DictConfig) -> None:
     given = [key for key in ("ckpt_path", "pred_dir") if cfg.get(key) not in (None, "")]
     if not given:
@@ -119,8 +138,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         from ..lightning.globaldiff_module import SAMPLING_KEYS
 
         generator = GlobalDiffModule.load_for_sampling(
-            cfg.ckpt_path, dict(cfg.get("sampling") or {}), map_location="cpu"
-        )
+            cfg.ckpt_path, dict(cfg.get("sampling") or {}),
+            official=dict(cfg.get("official") or {}), map_location="cpu",
+        )  # fmt: skip
         representation = generator.representation
     else:
         representation = MotionRepresentation("global")
@@ -129,6 +149,8 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     if evaluator is None and cfg.metrics.get("fgd_evaluator", "project") == "project":
         log.warning("no FGD evaluator (evaluator_ckpt_path=null): FGD is null, the rest is scored")
     audio = instantiate(cfg.audio)
+    if generator is not None:
+        check_audio_features(generator, audio, cfg.ckpt_path)
     data = instantiate(cfg.data, representation=representation.kind, audio=audio)
     data.prepare_data()
     data.setup("test")

@@ -38,6 +38,7 @@ def generate(cfg: DictConfig) -> dict[str, Any]:
     encoder = instantiate(cfg.audio_encoder) if cfg.get("audio_encoder") else None
     generator = SpeechToMotion.from_checkpoint(
         cfg.ckpt_path, sampling=dict(cfg.get("sampling") or {}), audio_encoder=encoder,
+        official=dict(cfg.get("official") or {}),
         steps=cfg.steps, guidance_scale=cfg.guidance_scale, precision=str(cfg.precision),
         device=cfg.device,
     )  # fmt: skip

@@ -43,3 +43,11 @@ progress: true
 print_config: false
 run_dir: ${hydra:runtime.output_dir}
 run_group: generate
+# A checkpoint of the official training script (ckpt_path=<its epoch_N>) reads the expressions of
+# the authors' face model: found beside it (../SimpleSpeechModel/best.zip), in repo (a clone of
+# github Xiangyue-Zhang/GlobalDiff), or at face (docs/official-release.md). heads: its network's
+# (the weights do not record them; null: the official 8).
+official:
+  repo: null
+  face: null
+  heads: null

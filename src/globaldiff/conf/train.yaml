@@ -30,8 +30,17 @@ defaults:
 
 seed: 0
 # The pretrained MotionVAEModule for L_m (loss.latent > 0): a checkpoint path, or "auto" to build
-# it once under pretrain.dir and share it with every job of the same data/model (null: none).
+# it once under pretrain.dir and share it with every job of the same data/model, or "official" for
+# the authors' two masked VAEs (official, below) (null: none).
 vae_ckpt_path: auto
+# The authors' release (docs/official-release.md): repo, a clone of github
+# Xiangyue-Zhang/GlobalDiff, where its trained files lie; or a file's own path. vae_ckpt_path=official
+# takes L_m's two masked VAEs from it, model/face=official its frozen face model.
+official:
+  repo: null
+  face: null          # Scripts/FM/ckpt/split/SimpleSpeechModel/best.zip (or the best.pt inside)
+  masked_vae2: null   # Scripts/VAE/ckpt/split/global/MaskedVAE2-HorizonFlip/best.pt
+  masked_vae3: null   # Scripts/VAE/ckpt/split/global/MaskedVAE3-HorizonFlip/best.pt
 # The FGD evaluator (task=evaluator) for evaluation: a path, or "auto" as above.
 evaluator_ckpt_path: auto
 # Resume training from a checkpoint: a path, or "last" for this run directory's last.ckpt (a run

@@ -16,6 +16,7 @@ from .rotations import (
     quaternion_to_matrix,
     random_rotation_matrix,
     rot6d_to_matrix,
+    rot6d_transpose,
 )
 from .skeleton import (
     SMPLX_FINGERTIPS,
@@ -58,4 +59,5 @@ __all__ = [
     "quaternion_to_matrix",
     "random_rotation_matrix",
     "rot6d_to_matrix",
+    "rot6d_transpose",
 ]

@@ -29,6 +29,7 @@ __all__ = [
     "quaternion_to_matrix",
     "random_rotation_matrix",
     "rot6d_to_matrix",
+    "rot6d_transpose",
 ]
 
 # Below this squared angle (rad^2) the closed forms are replaced by their Taylor series. The first
@@ -178,6 +179,13 @@ def rot6d_to_matrix(rot6d: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
     b2 = F.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1, eps=eps)
     b3 = torch.linalg.cross(b1, b2, dim=-1)
     return torch.stack((b1, b2, b3), dim=-1)
+
+
+def rot6d_transpose(rot6d: torch.Tensor) -> torch.Tensor:
+    """6D ``(..., 6)`` of ``R`` -> 6D of ``R^T``: the columns' form to the rows' form (the official
+    GlobalDiff scripts' and pytorch3d's) and back, an involution on rotations. Through
+    Gram-Schmidt, so any 6D input (a network's output) maps to a rotation's."""
+    return matrix_to_rot6d(rot6d_to_matrix(rot6d).transpose(-1, -2))
 
 
 def orthonormalize(matrix: torch.Tensor) -> torch.Tensor:

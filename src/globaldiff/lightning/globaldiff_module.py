@@ -29,10 +29,12 @@ from ..data.windows import MotionBatch
 from ..flow import JOINS, FlowMatching, overlap_windows, savgol_smooth, stream_windows
 from ..kinematics import matrix_to_rot6d, rot6d_to_matrix
 from ..losses import ConstraintLosses
-from ..models import GENERATOR_NETWORKS, generator_architecture
+from ..models import FACE_MODELS, GENERATOR_NETWORKS, generator_architecture
+from ..models import face_architecture as face_model_name
 from ..models.blocks import Normalizer
 from ..models.face import FaceTransformer
 from ..models.generator import CONDITION_PARTS
+from ..models.official import OfficialFaceModel, load_official_latent_encoders, official_frames
 from ..representation import MOTION_DIM, ROTATION_DIM, MotionRepresentation
 from ..utils.checkpoint import check_checkpoint
 from .optim import adamw, configured_optimizers, upgrade_legacy, warmup_config
@@ -48,6 +50,11 @@ __all__ = [
 ]
 
 MOTION_NORMALIZATIONS = ("none", "channel")
+# The 6D form of the frames the network reads and writes: the project's (two columns of each
+# rotation) or the official scripts' (two rows), that of a checkpoint of the official script.
+ROTATION_CONVENTIONS = ("columns", "rows")
+# The official release's files a run can use (``official`` in conf/train.yaml).
+OFFICIAL_FILE_KEYS = ("repo", "face", "masked_vae2", "masked_vae3")
 # How classifier-free guidance drops the condition in training (what it drops is the network's
 # ``droppable``): for a whole batch at once (the official code) or per sample.
 COND_DROPS = ("batch", "sample")
@@ -85,9 +92,22 @@ def check_vae_given(latent_weight: float, vae_ckpt_path: str | None) -> None:
     if latent_weight > 0 and not vae_ckpt_path:
         raise ValueError(
             "the latent constraint L_m is on (loss.latent > 0) but no VAE was given: pretrain one "
-            "with `globaldiff-train task=vae`, then pass vae_ckpt_path=<run>/checkpoints/last.ckpt, "
+            "with `globaldiff-train task=vae`, then pass vae_ckpt_path=<run>/checkpoints/last.ckpt "
+            "(or vae_ckpt_path=official with official.repo=<a clone of the authors' repository>), "
             "or switch the term off with loss.latent=0"
         )
+
+
+def reads_raw_features(face: nn.Module | None) -> bool:
+    """Whether ``face`` reads raw audio features and writes raw expressions (the official face
+    model, as the authors trained it) rather than the project's normalised ones."""
+    return isinstance(face, OfficialFaceModel)
+
+
+def _is_official_checkpoint(path: str | Path) -> bool:
+    from ..models.official import read_official_checkpoint
+
+    return read_official_checkpoint(path) is not None
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
@@ -134,6 +154,16 @@ class GlobalDiffModule(L.LightningModule):
         join: how consecutive windows meet, ``"average"`` (50/50, official) or ``"crossfade"``.
         audio_config: the instantiable config of the audio encoder the model was trained with
             (``conf/audio``), saved so that generation from a speech file computes the same features.
+        audio_normalization: ``"channel"`` (the project: audio features standardised with
+            training-split statistics) or ``"none"`` (the official code: raw features, what a
+            checkpoint of the official script was trained on).
+        official: paths of the official release's files (``repo``, a clone of the authors'
+            repository, and ``face``, ``masked_vae2``, ``masked_vae3`` where they lie elsewhere):
+            ``vae_ckpt_path="official"`` takes ``L_m``'s two VAEs from them.
+        face_architecture: the face model's :data:`FACE_MODELS` name (recorded, for reloading).
+        rotation_convention: the 6D form of the network's frames, ``"columns"`` (the project's)
+            or ``"rows"`` (the official scripts', :func:`~globaldiff.models.official.official_frames`;
+            what a checkpoint of the official script reads and writes); only with raw frames.
 
     After training on a :class:`~globaldiff.data.Beat2DataModule`, :attr:`speaker_rest_joints`
     holds the rest joints of every training speaker (saved in the checkpoint): the speakers the
@@ -166,6 +196,10 @@ class GlobalDiffModule(L.LightningModule):
         loss_weights: dict[str, Any] | None = None,
         flow_config: dict[str, Any] | None = None,
         audio_config: dict[str, Any] | None = None,
+        audio_normalization: str = "channel",
+        official: dict[str, Any] | None = None,
+        face_architecture: str | None = None,
+        rotation_convention: str = "columns",
         **legacy: Any,
     ) -> None:
         super().__init__()
@@ -183,7 +217,29 @@ class GlobalDiffModule(L.LightningModule):
             network = GENERATOR_NETWORKS[network_architecture or "two_stream"](**network_config)
         network_architecture = generator_architecture(network)
         if face is None and face_config is not None:
-            face = FaceTransformer(**face_config)
+            face = FACE_MODELS[face_architecture or "transformer"](**face_config)
+        if isinstance(face, OfficialFaceModel):  # frozen, as the official training keeps it
+            face.requires_grad_(False).eval()
+        face_architecture = face_model_name(face) if face is not None else None
+        _check_choice("audio_normalization", audio_normalization, MOTION_NORMALIZATIONS)
+        _check_choice("rotation_convention", rotation_convention, ROTATION_CONVENTIONS)
+        if rotation_convention == "rows" and motion_normalization != "none":
+            raise ValueError(
+                "rotation_convention=rows (the official scripts' 6D form) takes raw frames: "
+                "motion_normalization must be none"
+            )
+        # plain strings: instantiate hands a dict argument over as a DictConfig
+        official = {str(k): str(v) for k, v in official.items()} if official else None
+        unknown_files = set(official or {}) - set(OFFICIAL_FILE_KEYS)
+        if unknown_files:
+            raise ValueError(
+                f"unknown official files {sorted(unknown_files)}: choose among {OFFICIAL_FILE_KEYS}"
+            )
+        if vae_ckpt_path == "official" and representation != "global":
+            raise ValueError(
+                "the official VAEs (vae_ckpt_path=official) were trained on global rotations: "
+                f"representation={representation} needs a VAE of its own (vae_ckpt_path=auto)"
+            )
         losses = losses if losses is not None else ConstraintLosses(**(loss_weights or {}))
         flow = flow if flow is not None else FlowMatching(**(flow_config or {}))
         _check_choice("motion_normalization", motion_normalization, MOTION_NORMALIZATIONS)
@@ -225,10 +281,15 @@ class GlobalDiffModule(L.LightningModule):
         check_vae_given(cfg.loss.latent, cfg.vae_ckpt_path)
         network = instantiate(cfg.model.generator, audio_dim=audio_dim)
         face = instantiate(cfg.model.face, audio_dim=audio_dim) if cfg.model.get("face") else None
+        official = {
+            key: str(Path(value).expanduser().resolve())
+            for key, value in (cfg.get("official") or {}).items()
+            if value not in (None, "")
+        }
         module = instantiate(
             cfg.task.module, network=network, face=face, losses=instantiate(cfg.loss),
             representation=cfg.representation.kind, vae_ckpt_path=cfg.vae_ckpt_path,
-            seed_frames=cfg.data.seed_frames,
+            seed_frames=cfg.data.seed_frames, official=official or None,
         )  # fmt: skip
         # Set after instantiate, which would otherwise build the encoder from its _target_. Saved
         # in the checkpoint, so generation from a speech file computes the training features.
@@ -236,8 +297,82 @@ class GlobalDiffModule(L.LightningModule):
         return module
 
     @classmethod
+    def from_official_checkpoint(
+        cls, path: str | Path, official: dict[str, Any] | None = None
+    ) -> GlobalDiffModule:
+        """A checkpoint of the official training script (``epoch_<N>``: the state dict of
+        ``DiffusionDITNetPartsFixedExpressions2PostNorm``) ready to sample as that script's test
+        does: the network at the checkpoint's size, the released face model (``official["face"]``,
+        or found beside the checkpoint or in ``official["repo"]``), raw audio features, raw frames
+        in the official 6D form, no EMA, and the official sampler (the defaults). The audio
+        features must be those it was trained on (1024-d WavLM-large for the released runs).
+
+        For generation from a speech file without a seed, the seed is the rest pose (identity
+        global rotations at the origin); a BEAT2 seed (``seed_npz``) is closer to the official test.
+        """
+        import os
+
+        from ..models.official import (
+            OfficialPartsNet,
+            find_beside,
+            load_official_face_model,
+            load_official_state_dict,
+            official_network_config,
+            read_official_checkpoint,
+        )
+
+        official = dict(official or {})
+        check_checkpoint(path, "ckpt_path")
+        state = read_official_checkpoint(path)
+        if state is None:
+            raise ValueError(
+                f"{path} is not a checkpoint of the official training script (a state dict of "
+                "DiffusionDITNetPartsFixedExpressions2PostNorm)"
+            )
+        config = official_network_config(state, heads=int(official.pop("heads", None) or 8))
+        network = OfficialPartsNet(**config)
+        load_official_state_dict(network, state, str(path))
+        face = None
+        if config["expression_dim"]:
+            face_path = official.get("face") or (
+                None if official.get("repo") else find_beside(path, "face")
+            )
+            if face_path is None and not official.get("repo"):
+                raise ValueError(
+                    f"{path} is an official checkpoint whose network reads the official face "
+                    "model's expressions, which were not found beside it: give official.face="
+                    "<SimpleSpeechModel/best.zip> or official.repo=<a clone of the official "
+                    "repository>"
+                )
+            face = load_official_face_model(
+                face_path, official.get("repo"), audio_dim=config["audio_dim"]
+            )
+        module = cls(
+            network=network, face=face, losses=ConstraintLosses(latent=0.0), ema_decay=0.0,
+            face_weight=0.0, motion_normalization="none", audio_normalization="none",
+            rotation_convention="rows",
+        )  # fmt: skip
+        # The rest pose as the default seed: identity global rotations, the root at the origin.
+        rest = torch.cat((matrix_to_rot6d(torch.eye(3)).repeat(55), torch.zeros(3)))
+        module.motion_norm.set_stats(rest, torch.ones(MOTION_DIM))
+        for norm in (module.audio_norm, module.expression_norm):
+            norm.set_stats(torch.zeros_like(norm.mean), torch.ones_like(norm.std))
+        wavlm = os.environ.get("GLOBALDIFF_WAVLM_DIR")
+        if wavlm and config["audio_dim"] == 1024:
+            module.hparams.audio_config = {
+                "_target_": "globaldiff.data.audio.PretrainedSpeechFeatures", "model_dir": wavlm,
+                "layer": None, "sample_rate": 16000, "fps": 30, "device": "cpu",
+            }  # fmt: skip
+        module.hparams.official_checkpoint = str(path)
+        return module.eval()
+
+    @classmethod
     def load_for_sampling(
-        cls, path: str | Path, sampling: dict[str, Any] | None = None, **kwargs: Any
+        cls,
+        path: str | Path,
+        sampling: dict[str, Any] | None = None,
+        official: dict[str, Any] | None = None,
+        **kwargs: Any,
     ) -> GlobalDiffModule:
         """Load a checkpoint, optionally with other sampling settings than it was saved with.
 
@@ -245,7 +380,8 @@ class GlobalDiffModule(L.LightningModule):
         flow's ``solver`` and ``seed_blend``), e.g. ``{"smoothing_window": 0}`` to generate
         without the filter, and ``use_ema`` (``False``: sample with the trained weights rather than
         their moving average); ``None`` values keep the checkpoint's. They change generation only,
-        never the weights.
+        never the weights. A checkpoint of the official training script loads through
+        :meth:`from_official_checkpoint` (``official``: where its released face model lies).
         """
         sampling = {k: v for k, v in (sampling or {}).items() if v is not None}
         known = SAMPLING_KEYS + FLOW_SAMPLING_KEYS + WEIGHT_SAMPLING_KEYS
@@ -257,7 +393,13 @@ class GlobalDiffModule(L.LightningModule):
         use_ema = sampling.pop("use_ema", True)
         flow = {k: sampling.pop(k) for k in FLOW_SAMPLING_KEYS if k in sampling}
         check_checkpoint(path, "ckpt_path")  # one line for a truncated or foreign file
-        module = cls.load_from_checkpoint(path, **sampling, **kwargs)
+        if Path(path).suffix != ".ckpt" and _is_official_checkpoint(path):
+            module = cls.from_official_checkpoint(path, official)
+            for key in SAMPLING_KEYS:
+                if key in sampling:
+                    module.hparams[key] = sampling.pop(key)
+        else:
+            module = cls.load_from_checkpoint(path, **sampling, **kwargs)
         if flow:  # the sampler holds no weights: rebuilt over the loaded (and upgraded) settings
             module.flow = FlowMatching(**{**module.flow.config, **flow})
             module.hparams.flow_config = module.flow.config
@@ -267,16 +409,34 @@ class GlobalDiffModule(L.LightningModule):
 
     # ------------------------------------------------------------------ spaces
     def to_model_space(self, motion_raw: torch.Tensor) -> torch.Tensor:
-        """Raw frames -> what the network reads and predicts (raw, or per-channel normalised)."""
+        """Raw frames -> what the network reads and predicts (raw, or per-channel normalised;
+        in the official scripts' 6D form for a checkpoint of theirs)."""
+        if self.hparams.rotation_convention == "rows":
+            motion_raw = official_frames(motion_raw)
         return self.motion_norm.to_space(motion_raw, self.hparams.motion_normalization)
 
     def from_model_space(self, motion: torch.Tensor) -> torch.Tensor:
-        return self.motion_norm.from_space(motion, self.hparams.motion_normalization)
+        motion = self.motion_norm.from_space(motion, self.hparams.motion_normalization)
+        if self.hparams.rotation_convention == "rows":
+            motion = official_frames(motion)
+        return motion
+
+    def audio_to_model_space(self, audio: torch.Tensor) -> torch.Tensor:
+        """Raw audio features ``(B, T, F)`` -> what the network reads (standardised, or raw)."""
+        return self.audio_norm.to_space(audio, self.hparams.audio_normalization)
 
     # ------------------------------------------------------------------ setup
     def _attach_vae(self, path: str) -> None:
         from .vae_module import MotionVAEModule
 
+        if path == "official":  # the authors' two masked VAEs (docs/official-release.md)
+            encoders = load_official_latent_encoders(**{
+                k: v for k, v in (self.hparams.official or {}).items() if k != "face"
+            })  # fmt: skip
+            # Kept out of the module tree, as the project's VAE is below.
+            object.__setattr__(self, "vae", encoders)
+            self.losses.set_vae_encoder(encoders.latents)
+            return
         if not Path(path).is_file():
             raise FileNotFoundError(f"VAE checkpoint not found: {path} (vae_ckpt_path)")
         from ..rulers import is_weights_file, load_module
@@ -358,7 +518,7 @@ class GlobalDiffModule(L.LightningModule):
         motion = self.to_model_space(batch["motion"])
         frames = self.hparams.seed_frames
         seed = motion[:, :frames]
-        audio = self.audio_norm.normalize(batch["audio"])
+        audio = self.audio_to_model_space(batch["audio"])
         batch_size = motion.shape[0]
         generator = (
             None
@@ -376,8 +536,14 @@ class GlobalDiffModule(L.LightningModule):
             else:
                 drop = torch.rand(batch_size, device=motion.device) < self.hparams.cond_drop_prob
         face_pred = None
+        raw_face = reads_raw_features(self.face)
         if self.face is not None and (self.hparams.face_weight > 0 or self.network.expression_dim):
-            face_pred = self.face(audio, batch["speaker"])
+            # The official training zeroes the speaker id for its frozen face model too when
+            # guidance drops it (TrainFixedExpressions.py: pid_for_speech is the dropped pid).
+            speaker = batch["speaker"]
+            if raw_face and drop is not None:
+                speaker = torch.where(drop, torch.zeros_like(speaker), speaker)
+            face_pred = self.face(batch["audio"] if raw_face else audio, speaker)
         expressions = face_pred.detach() if self.network.expression_dim else None
         pred = self.network(x_t, t, audio, batch["speaker"], seed, drop, expressions)
         terms = dict(
@@ -391,7 +557,8 @@ class GlobalDiffModule(L.LightningModule):
                 representation=self.representation,
             )
         )
-        if face_pred is not None and self.hparams.face_weight > 0:
+        if face_pred is not None and self.hparams.face_weight > 0 and not raw_face:
+            # (a frozen official face model is not trained: no face term)
             terms["face"] = F.mse_loss(
                 face_pred, self.expression_norm.normalize(batch["expressions"])
             )
@@ -534,14 +701,17 @@ class GlobalDiffModule(L.LightningModule):
         was_training = self.training
         self.eval()
         frames = self.hparams.seed_frames
-        audio_n = self.audio_norm.normalize(audio)
+        audio_n = self.audio_to_model_space(audio)
         if seed_motion is None:
             seed_motion = self.motion_norm.mean.expand(audio.shape[0], frames, MOTION_DIM)
         seed_m = self.to_model_space(seed_motion)
         generator = torch.Generator(device=audio.device).manual_seed(seed)
         face = None
+        raw_face = reads_raw_features(self.face)
         if self.face is not None:
-            face = overlap_windows(lambda a: self.face(a, speaker), audio_n, window, frames)
+            face = overlap_windows(
+                lambda a: self.face(a, speaker), audio if raw_face else audio_n, window, frames
+            )
         takes_expressions = bool(self.network.expression_dim)
         inputs = torch.cat((audio_n, face), dim=-1) if takes_expressions else audio_n
         audio_dim = audio_n.shape[-1]
@@ -563,6 +733,6 @@ class GlobalDiffModule(L.LightningModule):
         poses, translation = self.representation.to_axis_angle(motion)
         out = {"motion": motion, "poses": poses, "trans": translation}
         if face is not None:
-            out["expressions"] = self.expression_norm.denormalize(face)
+            out["expressions"] = face if raw_face else self.expression_norm.denormalize(face)
         self.train(was_training)
         return out

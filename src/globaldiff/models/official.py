@@ -37,21 +37,65 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..representation import MOTION_DIM
+from ..kinematics import rot6d_transpose
+from ..representation import MOTION_DIM, ROTATION_DIM
 from .blocks import RecordsArguments, attend
 from .generator import FlowNetwork
 
 __all__ = [
     "BODY_CHANNELS",
     "HAND_CHANNELS",
+    "RELEASED_FILES",
     "OfficialCondition",
     "OfficialFaceModel",
+    "OfficialLatentEncoders",
     "OfficialPartsNet",
     "OfficialVAEEncoder",
+    "find_beside",
     "load_official_face_model",
+    "load_official_latent_encoders",
     "load_official_state_dict",
     "load_official_vae_encoder",
+    "official_frames",
+    "official_network_config",
+    "read_official_checkpoint",
+    "released_file",
 ]
+
+# The trained files of the official release, by where a clone of its repository holds them.
+RELEASED_FILES = {
+    "face": "Scripts/FM/ckpt/split/SimpleSpeechModel/best.zip",
+    "masked_vae2": "Scripts/VAE/ckpt/split/global/MaskedVAE2-HorizonFlip/best.pt",
+    "masked_vae3": "Scripts/VAE/ckpt/split/global/MaskedVAE3-HorizonFlip/best.pt",
+}
+
+
+def released_file(
+    name: str, path: str | Path | None = None, repo: str | Path | None = None
+) -> Path:
+    """The released file ``name`` (a key of :data:`RELEASED_FILES`): ``path`` where given, else
+    its place in ``repo``, a clone of the official repository (``official.repo``). One clear error
+    where neither is given or the file is absent (a snapshot or a clone without Git LFS may list
+    a file it does not hold)."""
+    if name not in RELEASED_FILES:
+        raise KeyError(f"unknown released file {name!r}: one of {sorted(RELEASED_FILES)}")
+    where = RELEASED_FILES[name]
+    if path in (None, ""):
+        if repo in (None, ""):
+            raise ValueError(
+                f"the official {name} file is needed but neither official.repo=<a clone of "
+                f"github Xiangyue-Zhang/GlobalDiff> nor official.{name}=<path to {Path(where).name}> "
+                "is set (docs/official-release.md)"
+            )
+        path = Path(repo) / where
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"official {name} file not found: {path} (in a clone of the official repository it is "
+            f"{where}; set official.repo or official.{name})"
+        )
+    return path
+
 
 STYLE_DIM = 64  # the official speaker embedding's width
 
@@ -69,6 +113,15 @@ BODY_CHANNELS = (
     + [330, 331, 332]  # root translation (the official lower part's tail)
     + _rot6d_channels([22, 23, 24])  # face joints: jaw, eyes
 )
+
+
+def official_frames(frames: torch.Tensor) -> torch.Tensor:
+    """Frames ``(..., 333)`` in the project's 6D form (two columns of each global rotation) <->
+    the official scripts' (two rows: ``Util.matrix_to_rotation_6d``), the translation as it is;
+    an involution on rotations (:func:`~globaldiff.kinematics.rot6d_transpose`). What the
+    official network, VAEs and checkpoints read and write."""
+    rotations = rot6d_transpose(frames[..., :ROTATION_DIM].unflatten(-1, (-1, 6))).flatten(-2)
+    return torch.cat((rotations, frames[..., ROTATION_DIM:]), dim=-1)
 
 
 def interleaved_positions(frames: int, width: int, device=None) -> torch.Tensor:
@@ -344,6 +397,11 @@ class OfficialFaceModel(RecordsArguments, nn.Module):
     def describe(self) -> str:
         return f"width {self.width}, {len(self.transformer_decoder.layers)} decoder layers"
 
+    def train(self, mode: bool = True) -> OfficialFaceModel:
+        # Frozen in eval mode (no dropout), as TrainFixedExpressions.py keeps it, also inside a
+        # module that is put in training mode.
+        return super().train(False)
+
     def forward(self, audio: torch.Tensor, speaker: torch.Tensor) -> torch.Tensor:
         one_hot = F.one_hot(speaker, num_classes=self.num_speakers).to(audio.dtype)
         style = self.style_embed(one_hot)[:, None].expand(-1, audio.shape[1], -1)
@@ -377,15 +435,29 @@ def _read_released_state(path: str | Path, what: str, where: str) -> dict[str, A
     return state
 
 
-def load_official_face_model(path: str | Path, **config: Any) -> OfficialFaceModel:
+def load_official_face_model(
+    path: str | Path | None = None, repo: str | Path | None = None, **config: Any
+) -> OfficialFaceModel:
     """The frozen face model of the official release, from its ``best.pt`` or the ``best.zip``
-    that holds it (``Scripts/FM/ckpt/split/SimpleSpeechModel/``), in eval mode. ``config``: other
-    constructor settings than the official ones. One clear error for a missing, unreadable or
-    mismatched file."""
+    that holds it (``path``, or its place in ``repo``, a clone of the official repository), in
+    eval mode. ``config``: other constructor settings than the official ones. One clear error for
+    a missing, unreadable or mismatched file, and for audio features of another width than the
+    file was trained on."""
+    path = released_file("face", path, repo)
     state = _read_released_state(
         path, "official face model", "Scripts/FM/ckpt/split/SimpleSpeechModel/best.zip, or the "
         "best.pt inside it",
     )  # fmt: skip
+    feature_map = state.get(
+        "audio_feature_map.weight", state.get("module.audio_feature_map.weight")
+    )
+    audio_dim = config.get("audio_dim", 1024)
+    if feature_map is not None and feature_map.shape[-1] - STYLE_DIM != audio_dim:
+        raise ValueError(
+            f"{path} was trained on {feature_map.shape[-1] - STYLE_DIM}-d audio features "
+            f"(WavLM-large: audio=wavlm with audio.model_path=<local folder>), this run's have "
+            f"{audio_dim}: choose the audio it was trained on, or the project's face branch"
+        )
     model = OfficialFaceModel(**config)
     load_official_state_dict(model, state, str(path))
     return model.requires_grad_(False).eval()
@@ -478,3 +550,89 @@ class OfficialVAEEncoder(RecordsArguments, nn.Module):
     def forward(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         mean, logvar = self.E(self.in_prj(frames)).chunk(2, dim=-1)
         return mean, logvar
+
+
+class OfficialLatentEncoders(nn.Module):
+    """``L_m``'s two frozen encoders as ``TrainFixedExpressions.py`` uses them: the means of
+    MaskedVAE2 (half the frame rate) and MaskedVAE3 (a quarter) of raw frames. ``latents(frames
+    (B, T, 333))`` -> ``[(B, T / 2, 128), (B, T / 4, 128)]``, what
+    :class:`~globaldiff.losses.LatentLoss` compares (0.2 x smooth-L1 per scale, summed)."""
+
+    def __init__(self, masked_vae2: OfficialVAEEncoder, masked_vae3: OfficialVAEEncoder) -> None:
+        super().__init__()
+        self.masked_vae2, self.masked_vae3 = masked_vae2, masked_vae3
+
+    def train(self, mode: bool = True) -> OfficialLatentEncoders:
+        return super().train(False)  # frozen: batch norms keep their released statistics
+
+    def latents(self, frames: torch.Tensor) -> list[torch.Tensor]:
+        """Raw frames ``(B, T, 333)`` in the project's 6D form; the VAEs were trained on the
+        official (rows') form, which they are given."""
+        frames = official_frames(frames)
+        return [self.masked_vae2(frames)[0], self.masked_vae3(frames)[0]]
+
+
+def load_official_latent_encoders(
+    masked_vae2: str | Path | None = None,
+    masked_vae3: str | Path | None = None,
+    repo: str | Path | None = None,
+) -> OfficialLatentEncoders:
+    """The two released VAEs' encoders, frozen, from their ``best.pt`` (given, or found in
+    ``repo``, a clone of the official repository)."""
+    return OfficialLatentEncoders(
+        load_official_vae_encoder(released_file("masked_vae2", masked_vae2, repo), pools=1),
+        load_official_vae_encoder(released_file("masked_vae3", masked_vae3, repo), pools=2),
+    ).requires_grad_(False)
+
+
+def _strip_ddp(state: dict[str, Any]) -> dict[str, Any]:
+    return {k.removeprefix("module."): v for k, v in state.items()}
+
+
+def read_official_checkpoint(path: str | Path) -> dict[str, torch.Tensor] | None:
+    """The state dict in ``path`` if it is a checkpoint of the official training script (its
+    ``torch.save(net.module.state_dict())``, named ``epoch_<N>``), else ``None`` (a Lightning
+    checkpoint, or anything else)."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+    except Exception:
+        return None  # not a plain state dict (a Lightning checkpoint holds more than tensors)
+    if not isinstance(state, dict) or "state_dict" in state:
+        return None
+    state = _strip_ddp(state)
+    if "in_hand.weight" not in state or "transformer_hand.0.mlp.1.weight" not in state:
+        return None
+    return state
+
+
+def official_network_config(state: dict[str, torch.Tensor], heads: int = 8) -> dict[str, Any]:
+    """The :class:`OfficialPartsNet` arguments of an official state dict: width, depth, audio,
+    speaker and expression channels from its tensors' shapes. The heads leave no trace in the
+    weights: the official 8 unless given."""
+    state = _strip_ddp(state)
+    depth = 1 + max(int(k.split(".")[1]) for k in state if k.startswith("transformer_hand."))
+    return {
+        "audio_dim": int(state["hubert_prj.0.weight"].shape[1]),
+        "num_speakers": int(state["style_embed.mlp.0.weight"].shape[1]),
+        "width": int(state["in_hand.weight"].shape[0]),
+        "depth": depth,
+        "heads": heads,
+        "expression_dim": int(state["in_x_hand.weight"].shape[1]) - MOTION_DIM,
+    }
+
+
+def find_beside(checkpoint: str | Path, name: str) -> Path | None:
+    """A released file next to an official checkpoint: the official script writes
+    ``Scripts/FM/ckpt/split/<run>/epoch_<N>``, beside ``ckpt/split/SimpleSpeechModel/``; or in
+    the clone that holds the checkpoint's folder."""
+    checkpoint = Path(checkpoint).resolve()
+    where = Path(RELEASED_FILES[name])
+    candidates = []
+    if name == "face":
+        for folder in (checkpoint.parent.parent / where.parent.name, checkpoint.parent):
+            candidates += [folder / "best.zip", folder / "best.pt"]
+    for parent in checkpoint.parents:  # the root of a clone: the folder holding Scripts/
+        if (parent / "Scripts").is_dir():
+            candidates.append(parent / where)
+            break
+    return next((c for c in candidates if c.is_file()), None)

@@ -1,4 +1,7 @@
 # The paper's size: 6 blocks per stream, width 384, 8 heads.
+defaults:
+  - face: paper
+  - _self_
 generator:
   _target_: globaldiff.models.generator.TwoStreamFlowNet
   num_speakers: 31
@@ -8,13 +11,6 @@ generator:
   depth: 6
   heads: 8
   dropout: 0.0
-face:
-  _target_: globaldiff.models.face.FaceTransformer
-  num_speakers: 31
-  width: 256
-  depth: 2
-  heads: 4
-  dropout: 0.1
 vae:
   _target_: globaldiff.models.vae.MultiScaleMotionVAE
   width: 256

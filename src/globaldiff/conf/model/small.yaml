@@ -1,4 +1,7 @@
 # Trains in minutes on 2 CPU cores.
+defaults:
+  - face: small
+  - _self_
 generator:
   _target_: globaldiff.models.generator.TwoStreamFlowNet
   num_speakers: 31
@@ -8,13 +11,6 @@ generator:
   depth: 2
   heads: 4
   dropout: 0.0
-face:
-  _target_: globaldiff.models.face.FaceTransformer
-  num_speakers: 31
-  width: 128
-  depth: 1
-  heads: 4
-  dropout: 0.1
 vae:
   _target_: globaldiff.models.vae.MultiScaleMotionVAE
   width: 128

@@ -28,6 +28,7 @@ module:
   ema_decay: 0.999
   face_weight: 1.0
   motion_normalization: none      # raw 6D + metres (official); channel: per-channel standardised
+  audio_normalization: channel     # standardised audio features; none: raw (official)
   smoothing_window: 7             # Savitzky-Golay on every generated window (0: off)
   smoothing_polyorder: 2
   join: average                   # windows meet 50/50 (official); crossfade: linear fade
