@@ -300,7 +300,45 @@ def _damaged_ruler(tmp):
     return call
 
 
+def _official_release(tmp: Path, what: str):
+    from globaldiff.lightning import GlobalDiffModule
+    from globaldiff.models.official import load_official_face_model, released_file
+
+    from .official_files import write_official_checkpoint, write_official_clone
+
+    if what == "unset":
+        return lambda: released_file("masked_vae2")
+    if what == "absent":
+        return lambda: load_official_face_model(repo=tmp / "clone-without-lfs")
+    if what == "audio":
+        clone = write_official_clone(tmp / "GlobalDiff", audio_dim=1024)
+        return lambda: load_official_face_model(repo=clone, audio_dim=67)
+    checkpoint = write_official_checkpoint(tmp / "alone")  # no face model beside it
+    return lambda: GlobalDiffModule.load_for_sampling(checkpoint)
+
+
 EVALUATION_CASES = {
+    "official file not given": (
+        lambda tmp: _official_release(tmp, "unset"),
+        r"the official masked_vae2 file is needed but neither official\.repo=<a clone of github "
+        r"Xiangyue-Zhang/GlobalDiff> nor official\.masked_vae2=<path to best\.pt> is set",
+    ),
+    "official file absent": (
+        lambda tmp: _official_release(tmp, "absent"),
+        r"official face file not found: .*clone-without-lfs/Scripts/FM/ckpt/split/"
+        r"SimpleSpeechModel/best\.zip \(in a clone of the official repository it is .*; set "
+        r"official\.repo or official\.face\)",
+    ),
+    "official face model on other audio": (
+        lambda tmp: _official_release(tmp, "audio"),
+        r"best\.zip was trained on 1024-d audio features \(WavLM-large: audio=wavlm .*\), this "
+        r"run's have 67",
+    ),
+    "official checkpoint without its face model": (
+        lambda tmp: _official_release(tmp, "alone"),
+        r"epoch_19 is an official checkpoint whose network reads the official face model's "
+        r"expressions, which were not found beside it: give official\.face=",
+    ),
     "EMAGE evaluator missing": (
         lambda tmp: _emage_file(tmp, "missing"),
         r"EMAGE evaluator not found: .*AESKConv_240_100\.bin\. AESKConv_240_100\.bin ships in "

@@ -136,25 +136,6 @@ def test_paper_size_parameter_count():
     assert sum(p.numel() for p in net.parameters()) == 43_081_293  # the reference's, counted there
 
 
-def test_model_official_small_runs_the_quickstart_and_reloads(tmp_path):
-    """The quickstart pipeline (training, evaluation, results) with the authors' network at the
-    quickstart's width; its checkpoint rebuilds the same network for generation."""
-    from globaldiff.lightning.globaldiff_module import GlobalDiffModule
-    from globaldiff.training import train
-
-    from ..configs import FAST, compose_config
-
-    cfg = compose_config(tmp_path, ["model=official_small", *FAST, "task.render_clip=false"])
-    result = train(cfg)
-    assert json.loads((tmp_path / "run" / "results.json").read_text())["splits"]["test"]["fgd"] > 0
-    module = GlobalDiffModule.load_for_sampling(result["last_ckpt"], map_location="cpu")
-    assert (
-        isinstance(module.network, OfficialPartsNet)
-        and module.hparams.network_architecture == "official"
-    )
-    assert isinstance(module.ema, OfficialPartsNet)
-
-
 def test_model_official_trains_at_paper_width(tmp_path):
     from globaldiff.training import train
 

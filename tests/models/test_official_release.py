@@ -58,12 +58,16 @@ def test_official_latents_are_the_two_encoders_means_and_stay_frozen(tmp_path):
     torch.testing.assert_close(LatentLoss(encoders.latents)(frames, target), expected)
 
 
-def test_the_official_vaes_and_face_model_train_the_official_network(tmp_path):
+def test_the_quickstart_trains_the_authors_whole_model_from_their_files(tmp_path):
     """``globaldiff-train model=official_small model/face=official vae_ckpt_path=official
-    official.repo=<clone>``: L_m from the two released VAEs (no VAE of the project's is built), the
-    frozen face model's raw expressions into both streams (not trained, no face term), and a
-    checkpoint that rebuilds the official face model for generation."""
+    official.repo=<clone>``, the quickstart pipeline (training, evaluation, results): their
+    network at the quickstart's width, L_m from the two released VAEs (no VAE of the project's is
+    built), the frozen face model's raw expressions into both streams (not trained: no face
+    term); the checkpoint rebuilds both networks for generation."""
+    import json
+
     from globaldiff.lightning.globaldiff_module import GlobalDiffModule
+    from globaldiff.models.official import OfficialPartsNet
     from globaldiff.training import train
 
     from ..configs import FAST, compose_config
@@ -73,13 +77,15 @@ def test_the_official_vaes_and_face_model_train_the_official_network(tmp_path):
         tmp_path,
         ["model=official_small", "model/face=official", "vae_ckpt_path=official",
          f"official.repo={clone}", *[f"+model.face.{k}={v}" for k, v in SMALL_FACE.items()],
-         *FAST, "task.render_clip=false", "task.evaluate_splits=[]", "evaluator_ckpt_path=null",
-         "callbacks=default"],
+         *FAST, "task.render_clip=false"],
     )  # fmt: skip
     result = train(cfg)
+    assert json.loads((tmp_path / "run" / "results.json").read_text())["splits"]["test"]["fgd"] > 0
     metrics = result["metrics"]
     assert metrics["train/loss_latent"] > 0 and "train/loss_face" not in metrics
     module = GlobalDiffModule.load_for_sampling(result["last_ckpt"], map_location="cpu")
+    assert isinstance(module.network, OfficialPartsNet) and isinstance(module.ema, OfficialPartsNet)
+    assert module.hparams.network_architecture == "official"
     assert module.hparams.face_architecture == "official"
     assert isinstance(module.face, OfficialFaceModel)
     assert not any(p.requires_grad for p in module.face.parameters())

@@ -455,7 +455,7 @@ def load_official_face_model(
     if feature_map is not None and feature_map.shape[-1] - STYLE_DIM != audio_dim:
         raise ValueError(
             f"{path} was trained on {feature_map.shape[-1] - STYLE_DIM}-d audio features "
-            f"(WavLM-large: audio=wavlm with audio.model_path=<local folder>), this run's have "
+            f"(WavLM-large: audio=wavlm with audio.model_dir=<local folder>), this run's have "
             f"{audio_dim}: choose the audio it was trained on, or the project's face branch"
         )
     model = OfficialFaceModel(**config)
