@@ -61,7 +61,8 @@ def tiny_multirun(tmp_path_factory) -> Path:
     env.pop("LOCAL_RANK", None)
     done = subprocess.run(
         [sys.executable, "-m", "globaldiff.cli.train", "-m", "+ablation=local,global_lj",
-         "seed=0,1", f"hydra.sweep.dir={sweep}", "print_config=false", *FAST],
+         "seed=0,1", f"hydra.sweep.dir={sweep}", "print_config=false", *FAST,
+         "task.render_clip=false"],  # the clip is tested elsewhere; four would cost a minute
         cwd=root, env=env, capture_output=True, text=True, timeout=900,
     )  # fmt: skip
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]

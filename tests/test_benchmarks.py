@@ -95,6 +95,7 @@ def test_run_all_writes_machine_and_figures(tmp_path, capsys):
     assert "GlobalDiff benchmarks" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # whole generation processes, ~25 s
 def test_generate_cli_benchmark_times_whole_processes():
     result = _benchmark("generate_cli").main(
         ["--model", "small", "--seconds", "1", "2", "--precision", "32"]

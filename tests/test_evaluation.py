@@ -248,6 +248,7 @@ def test_motion_files_without_an_evaluator_still_get_every_other_metric(
     assert "FGD is null" in caplog.text and "notes.npz" in caplog.text
 
 
+@pytest.mark.slow  # two evaluation processes, ~40 s (ranks' metric states: tests/metrics/test_metrics_ddp.py)
 def test_two_processes_give_the_same_numbers_as_one(tmp_path, checkpoints):
     env = {
         k: v

@@ -38,6 +38,7 @@ def _step_of(path: Path) -> int:
         return -1
 
 
+@pytest.mark.slow  # ~45 s (kill -9 during preprocessing stays in the default suite)
 def test_kill_9_during_training_then_resume_finishes(tmp_path):
     run_dir = tmp_path / "run"
     command = [

@@ -96,6 +96,7 @@ def _assert_two_ranks_over_all_data(run_dir: Path) -> list[dict]:
     return ranks
 
 
+@pytest.mark.slow  # two torchrun nodes, ~50 s (the environment: test_slurm_environment_...)
 def test_two_torchrun_nodes_on_localhost_share_one_run_directory(tmp_path):
     """The quickstart on 2 nodes x 1 process, node 1's clock an hour ahead, no hydra.run.dir."""
     shifted = tmp_path / "clock"
@@ -229,6 +230,7 @@ def _rows(run_dir: Path) -> list[int]:
     return [int(r["step"]) for r in read_metrics_rows(path)[1] if r.get("train/loss")]
 
 
+@pytest.mark.slow  # ~30 s (save on SIGTERM and exit 143: tests/test_faults.py)
 def test_preemption_signal_saves_last_ckpt_and_the_requeued_job_resumes(tmp_path):
     """A SLURM-style job gets USR2 (the launcher's preemption signal) mid-training: it saves
     last.ckpt at that step and ends; requeued (same job id, same command, ckpt_path=last, no

@@ -108,6 +108,7 @@ def test_wandb_offline_one_run_per_job_and_tensorboard(tmp_path, monkeypatch):
     assert not (tmp_path / ".cache" / "wandb").exists()
 
 
+@pytest.mark.slow  # a sweep of DDP jobs, ~50 s (one DDP run: test_single_ddp_sim_run_...)
 def test_ddp_sim_multirun_trains_each_job_on_two_processes_over_all_data(tmp_path):
     sweep = tmp_path / "sweep"
     run_train(
@@ -147,6 +148,7 @@ def test_single_ddp_sim_run_leaves_one_run_directory_and_its_final_state(tmp_pat
     assert state["global_step"] == 7
 
 
+@pytest.mark.slow  # Optuna trials, ~65 s (a sweep: the tiny multirun of tests/test_report.py)
 def test_optuna_sweep_runs_trials_on_the_returned_metric(tmp_path):
     sweep = tmp_path / "optuna"
     done = run_train(
