@@ -271,3 +271,26 @@ def test_a_checkpoint_of_the_official_script_writes_motion(tmp_path, monkeypatch
     written = generate(cfg)["outputs"][0]["npz"]
     motion = load_beat2_motion(written, expected_fps=30)
     assert motion.num_frames == 75 and np.isfinite(motion.poses).all()
+
+
+def test_generation_writes_bvh_beside_or_instead_of_the_npz(generator_ckpt, tmp_path):
+    """``format=[npz,bvh]``: the BVH holds the npz's frames on the speaker's body (its joints are
+    the project's FK of the npz: tests/test_export.py)."""
+    from globaldiff.cli.generate import generate
+
+    write_speech(tmp_path / "in" / "x.wav", 1.5)
+    common = [f"ckpt_path={generator_ckpt}", f"speech_path={tmp_path / 'in'}", "speaker=2",
+              "render=false", "progress=false"]  # fmt: skip
+    both = compose_config(
+        tmp_path, [*common, f"out_dir={tmp_path / 'both'}", "format=[npz,bvh]"],
+        config_name="generate",
+    )  # fmt: skip
+    paths = generate(both)["outputs"][0]
+    assert set(paths) == {"npz", "bvh"}
+    frames = len(np.load(paths["npz"])["poses"])
+    assert f"Frames: {frames}\n" in paths["bvh"].read_text()
+    only = compose_config(
+        tmp_path, [*common, f"out_dir={tmp_path / 'only'}", "format=bvh"], config_name="generate"
+    )
+    assert set(generate(only)["outputs"][0]) == {"bvh"}
+    assert sorted(p.name for p in (tmp_path / "only").iterdir()) == ["x.bvh"]

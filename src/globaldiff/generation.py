@@ -58,6 +58,7 @@ class GeneratedMotion:
     audio_path: Path
     duration_s: float
     betas: np.ndarray | None = None
+    rest_joints: np.ndarray | None = None  # (55, 3) the body it is posed on (None: neutral)
 
     @property
     def num_frames(self) -> int:
@@ -258,6 +259,7 @@ class SpeechToMotion:
         return GeneratedMotion(
             poses=poses, trans=trans, expressions=expressions, positions=positions, fps=self.fps,
             speaker=speaker, audio_path=Path(audio_path), duration_s=duration, betas=betas,
+            rest_joints=None if rest is None else np.asarray(rest, dtype=np.float32),
         )  # fmt: skip
 
     def write(
@@ -267,24 +269,41 @@ class SpeechToMotion:
         render: bool = True,
         gif: bool = False,
         progress: bool = False,
+        formats: Sequence[str] = ("npz",),
     ) -> dict[str, Path]:
-        """Write ``{stem}.npz`` (+ ``.mp4``, ``.gif``) in ``out_dir``; all appear together or none."""
+        """Write ``{stem}.npz`` and the other ``formats`` (``bvh``: :mod:`globaldiff.export`)
+        (+ ``.mp4``, ``.gif``) in ``out_dir``; all appear together or none."""
         from .data.beat2 import save_beat2_motion
+        from .export import FORMATS, ExportSettings, prepare_motion, write_bvh
         from .visualization import render_video
 
+        unknown = sorted(set(formats) - {"npz", *FORMATS})
+        if unknown or not formats:
+            raise ValueError(f"format must be among {['npz', *FORMATS]}, got {list(formats)}")
         out_dir = Path(out_dir)
         stem = result.audio_path.stem
-        targets = {"npz": out_dir / f"{stem}.npz"}
+        targets = {kind: out_dir / f"{stem}.{kind}" for kind in formats}
         if render:
             targets["video"] = out_dir / f"{stem}.mp4"
         if gif:
             targets["gif"] = out_dir / f"{stem}.gif"
         with contextlib.ExitStack() as stack:
             tmp = {key: stack.enter_context(atomic_output(path)) for key, path in targets.items()}
-            save_beat2_motion(
-                tmp["npz"], result.poses, result.trans, result.expressions, result.betas,
-                fps=result.fps,
-            )  # fmt: skip
+            if "npz" in tmp:
+                save_beat2_motion(
+                    tmp["npz"], result.poses, result.trans, result.expressions, result.betas,
+                    fps=result.fps,
+                )  # fmt: skip
+            if "bvh" in tmp:
+                from .kinematics import Skeleton
+
+                rest = result.rest_joints
+                rest = Skeleton.smplx().rest_joints.numpy() if rest is None else rest
+                settings = ExportSettings()
+                write_bvh(
+                    tmp["bvh"], prepare_motion(result.poses, result.trans, rest, result.fps, settings),
+                    settings.units,
+                )  # fmt: skip
             if render or gif:
                 render_video(
                     tmp.get("video"), {f"generated (speaker {result.speaker})": result.positions},
@@ -303,10 +322,13 @@ class SpeechToMotion:
         render: bool = True,
         gif: bool = False,
         progress: bool = False,
+        formats: Sequence[str] = ("npz",),
     ) -> dict[str, Path]:
         """Generate and write one file; returns the written paths by kind."""
         result = self(audio_path, speaker, seed=seed, seed_npz=seed_npz, progress=progress)
-        return self.write(result, out_dir, render=render, gif=gif, progress=progress)
+        return self.write(
+            result, out_dir, render=render, gif=gif, progress=progress, formats=formats
+        )
 
     def generate_files(
         self,

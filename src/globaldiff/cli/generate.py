@@ -45,7 +45,7 @@ def generate(cfg: DictConfig) -> dict[str, Any]:
     outputs, skipped = generator.generate_files(
         files, int(cfg.speaker), cfg.out_dir, skip_bad_files=bool(cfg.skip_bad_files),
         seed=int(cfg.seed), seed_npz=cfg.seed_npz, render=bool(cfg.render), gif=bool(cfg.gif),
-        progress=bool(cfg.progress),
+        progress=bool(cfg.progress), formats=_formats(cfg.get("format", "npz")),
     )  # fmt: skip
     for paths in outputs:
         log.info("wrote %s", ", ".join(str(p) for p in paths.values()))
@@ -61,6 +61,13 @@ _REQUIRED = (
     ("speech_path", "audio", "a speech file or folder"),
     ("speaker", "speaker", "a training speaker id"),
 )
+
+
+def _formats(value: Any) -> list[str]:
+    """``format=npz``, ``format=[npz,bvh]`` or ``format=npz,bvh``: the formats to write."""
+    if isinstance(value, str):
+        return [part.strip() for part in value.split(",") if part.strip()]
+    return [str(part) for part in value]
 
 
 def _check_required(cfg: DictConfig) -> None:

@@ -13,6 +13,9 @@ ckpt_path: ???
 speech_path: ???
 speaker: ???
 out_dir: ${paths.output_dir}/generated
+# What to write: npz (BEAT2), bvh (globaldiff-export's BVH, in cm, the speaker's body), or
+# several: format=[npz,bvh].
+format: [npz]
 # The skeleton video (MP4 with the speech muxed in); false writes only the npz.
 render: true
 # Also an animated GIF (15 fps, half size).

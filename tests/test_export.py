@@ -1,0 +1,130 @@
+"""Export to BVH, read back by a BVH library from PyPI (``bvhio``): every joint's world position at
+every frame is the project's forward kinematics of the same motion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from globaldiff.export import ExportSettings, prepare_motion, write_bvh
+from globaldiff.kinematics import SMPLX_JOINT_NAMES, Skeleton
+
+bvhio = pytest.importorskip("bvhio")
+
+
+def _motion(frames: int = 12, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    poses = 0.4 * rng.standard_normal((frames, 165)).astype(np.float32)
+    trans = (np.array([0.3, 0.9, -0.2]) + 0.05 * rng.standard_normal((frames, 3))).astype(
+        np.float32
+    )
+    rest = Skeleton.smplx().rest_joints.numpy() * 1.07  # another body than the neutral one
+    return poses, trans, rest
+
+
+def _fk(poses, trans, rest) -> np.ndarray:
+    from globaldiff.kinematics import axis_angle_to_matrix
+
+    rotations = axis_angle_to_matrix(torch.from_numpy(poses).double().reshape(len(poses), 55, 3))
+    skeleton = Skeleton.smplx(torch.from_numpy(np.asarray(rest, dtype=np.float64)))
+    return skeleton.positions_from_local(rotations, torch.from_numpy(trans).double()).numpy()
+
+
+def _bvh_positions(path, frames: int) -> np.ndarray:
+    root = bvhio.readAsHierarchy(str(path))
+    joints = {joint.Name: joint for joint, _, _ in root.layout()}
+    out = np.zeros((frames, 55, 3))
+    for frame in range(frames):
+        root.loadPose(frame)
+        for k, name in enumerate(SMPLX_JOINT_NAMES):
+            out[frame, k] = np.asarray(joints[name].PositionWorld)
+    return out
+
+
+@pytest.mark.parametrize("units", ["m", "cm"])
+def test_bvh_joints_are_the_projects_forward_kinematics(tmp_path, units):
+    poses, trans, rest = _motion()
+    motion = prepare_motion(poses, trans, rest, 30.0, ExportSettings(units=units))
+    path = write_bvh(tmp_path / "motion.bvh", motion, units)
+    text = path.read_text()
+    assert "Frame Time: 0.03333333" in text and "Frames: 12" in text
+    scale = 100.0 if units == "cm" else 1.0
+    read = _bvh_positions(path, 12) / scale
+    np.testing.assert_allclose(read, _fk(poses, trans, rest), atol=1e-4, rtol=0)
+
+
+def test_root_modes_place_the_body(tmp_path):
+    poses, trans, rest = _motion()
+    fk = _fk(poses, trans, rest)
+    inplace = prepare_motion(poses, trans, rest, 30.0, ExportSettings(root="inplace", units="m"))
+    read = _bvh_positions(write_bvh(tmp_path / "inplace.bvh", inplace, "m"), 12)
+    np.testing.assert_allclose(
+        read[:, 0, [0, 2]], np.repeat(rest[None, 0, [0, 2]], 12, 0), atol=1e-4
+    )
+    np.testing.assert_allclose(read[:, :, 1], fk[:, :, 1], atol=1e-4)  # the height is kept
+    ground = prepare_motion(poses, trans, rest, 30.0, ExportSettings(root="ground", units="m"))
+    read = _bvh_positions(write_bvh(tmp_path / "ground.bvh", ground, "m"), 12)
+    np.testing.assert_allclose(read[0, 0, [0, 2]], 0.0, atol=1e-4)
+    assert read[0, [7, 8, 10, 11], 1].min() == pytest.approx(0.0, abs=1e-4)
+    np.testing.assert_allclose(read - read[:, :1], fk - fk[:, :1], atol=1e-4)  # a rigid shift
+
+
+def test_frame_range_and_resampling(tmp_path):
+    poses, trans, rest = _motion(frames=31)
+    cut = prepare_motion(poses, trans, rest, 30.0, ExportSettings(start=5, stop=15, units="m"))
+    read = _bvh_positions(write_bvh(tmp_path / "cut.bvh", cut, "m"), 10)
+    np.testing.assert_allclose(read, _fk(poses, trans, rest)[5:15], atol=1e-4)
+    slow = prepare_motion(poses, trans, rest, 30.0, ExportSettings(fps=15, units="m"))
+    assert slow.fps == 15 and len(slow.rotations) == 16
+    assert "Frame Time: 0.06666667" in write_bvh(tmp_path / "slow.bvh", slow, "m").read_text()
+    with pytest.raises(ValueError, match="selects no frames"):
+        prepare_motion(poses, trans, rest, 30.0, ExportSettings(start=40))
+    with pytest.raises(ValueError, match="root must be one of"):
+        ExportSettings(root="floor")
+
+
+def test_the_command_exports_files_and_folders_and_names_every_bad_file(tmp_path, capsys):
+    from globaldiff.cli.export import main
+    from globaldiff.data.beat2 import save_beat2_motion
+
+    poses, trans, _ = _motion()
+    for name in ("2_scott_0_1_1", "2_scott_0_2_2"):
+        save_beat2_motion(tmp_path / "in" / f"{name}.npz", poses, trans)
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "junk.npz").write_bytes(b"not an npz")
+    np.savez(tmp_path / "bad" / "keys.npz", poses=poses)
+    code = main([str(tmp_path / "in"), str(tmp_path / "bad"), "--out", str(tmp_path / "out"),
+                 "--no-progress"])  # fmt: skip
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 2, lines
+    assert "junk.npz" in lines[0] and "keys.npz" in lines[1] and "missing keys" in lines[1]
+    assert not (tmp_path / "out").exists()  # nothing written while any input is bad
+    assert main([str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--units", "m",
+                 "--frames", "2:10", "--no-progress"]) == 0  # fmt: skip
+    written = sorted((tmp_path / "out").glob("*.bvh"))
+    assert [p.stem for p in written] == ["2_scott_0_1_1", "2_scott_0_2_2"]
+    read = _bvh_positions(written[0], 8)
+    np.testing.assert_allclose(read, _fk(poses, trans, Skeleton.smplx().rest_joints.numpy())[2:10],
+                               atol=1e-4)  # fmt: skip
+    assert main([str(tmp_path / "in"), "--out", str(tmp_path / "o2"), "--format", "fbx"]) == 2
+    assert "unknown formats ['fbx']" in capsys.readouterr().err
+
+
+def test_the_speakers_own_body_from_a_rest_joint_table(tmp_path):
+    """``--rest-joints <table>``: each file is posed on its speaker's rest joints (its BEAT2 id,
+    or ``--speaker``); a speaker missing from the table is that file's one error line."""
+    from globaldiff.cli.export import main
+    from globaldiff.data.beat2 import save_beat2_motion
+
+    poses, trans, rest = _motion()
+    np.savez(tmp_path / "rest.npz", **{"2": rest, "4": rest * 0.9})
+    save_beat2_motion(tmp_path / "in" / "2_scott_0_1_1.npz", poses, trans)
+    table = ["--rest-joints", str(tmp_path / "rest.npz"), "--units", "m", "--no-progress"]
+    assert main([str(tmp_path / "in"), "--out", str(tmp_path / "a"), *table]) == 0
+    read = _bvh_positions(tmp_path / "a" / "2_scott_0_1_1.bvh", 12)
+    np.testing.assert_allclose(read, _fk(poses, trans, rest), atol=1e-4)
+    assert main([str(tmp_path / "in"), "--out", str(tmp_path / "b"), *table, "--speaker", "4"]) == 0
+    read = _bvh_positions(tmp_path / "b" / "2_scott_0_1_1.bvh", 12)
+    np.testing.assert_allclose(read, _fk(poses, trans, rest * 0.9), atol=1e-4)
+    assert main([str(tmp_path / "in"), "--out", str(tmp_path / "c"), *table, "--speaker", "7"]) == 2
