@@ -107,6 +107,11 @@ def test_the_command_exports_files_and_folders_and_names_every_bad_file(tmp_path
     read = _bvh_positions(written[0], 8)
     np.testing.assert_allclose(read, _fk(poses, trans, Skeleton.smplx().rest_joints.numpy())[2:10],
                                atol=1e-4)  # fmt: skip
+    assert main([str(tmp_path / "in"), "--out", str(tmp_path / "both"), "--format", "bvh,glb",
+                 "--no-progress"]) == 0  # fmt: skip
+    assert sorted(p.name for p in (tmp_path / "both").iterdir()) == [
+        "2_scott_0_1_1.bvh", "2_scott_0_1_1.glb", "2_scott_0_2_2.bvh", "2_scott_0_2_2.glb",
+    ]  # fmt: skip
     assert main([str(tmp_path / "in"), "--out", str(tmp_path / "o2"), "--format", "fbx"]) == 2
     assert "unknown formats ['fbx']" in capsys.readouterr().err
 
@@ -128,3 +133,97 @@ def test_the_speakers_own_body_from_a_rest_joint_table(tmp_path):
     read = _bvh_positions(tmp_path / "b" / "2_scott_0_1_1.bvh", 12)
     np.testing.assert_allclose(read, _fk(poses, trans, rest * 0.9), atol=1e-4)
     assert main([str(tmp_path / "in"), "--out", str(tmp_path / "c"), *table, "--speaker", "7"]) == 2
+
+
+def _glb_positions(path) -> tuple[np.ndarray, dict]:
+    """World positions of the joint nodes at each keyframe of a .glb, read with pygltflib and
+    composed here (parent world @ T(translation) @ R(rotation)): not the exporter's code."""
+    pygltflib = pytest.importorskip("pygltflib")
+    from scipy.spatial.transform import Rotation
+
+    gltf = pygltflib.GLTF2().load(str(path))
+    blob = gltf.binary_blob()
+
+    def read(index: int, width: int) -> np.ndarray:
+        accessor = gltf.accessors[index]
+        view = gltf.bufferViews[accessor.bufferView]
+        raw = blob[view.byteOffset : view.byteOffset + view.byteLength]
+        return np.frombuffer(raw, dtype="<f4").reshape(-1, width)
+
+    animation = gltf.animations[0]
+    frames = gltf.accessors[animation.samplers[0].input].count
+    rotation = {n: np.tile([0.0, 0, 0, 1], (frames, 1)) for n in range(len(gltf.nodes))}
+    translation = {n: np.tile(node.translation, (frames, 1)) for n, node in enumerate(gltf.nodes)}
+    for channel in animation.channels:
+        sampler = animation.samplers[channel.sampler]
+        values = read(sampler.output, 4 if channel.target.path == "rotation" else 3)
+        (rotation if channel.target.path == "rotation" else translation)[channel.target.node] = (
+            values
+        )
+    world = np.zeros((frames, len(gltf.nodes), 3))
+    world_rot = [None] * len(gltf.nodes)
+
+    def visit(n: int, parent: int | None) -> None:
+        local = Rotation.from_quat(rotation[n])
+        if parent is None:
+            world[:, n], world_rot[n] = translation[n], local
+        else:
+            world[:, n] = world[:, parent] + world_rot[parent].apply(translation[n])
+            world_rot[n] = world_rot[parent] * local
+        for child in gltf.nodes[n].children or []:
+            visit(child, n)
+
+    visit(gltf.scenes[0].nodes[0], None)
+    return world, {"gltf": gltf, "read": read, "frames": frames}
+
+
+def test_glb_joints_are_the_projects_forward_kinematics_and_carry_the_expressions(tmp_path):
+    from globaldiff.export import write_glb
+
+    poses, trans, rest = _motion()
+    expressions = np.random.default_rng(3).standard_normal((12, 100)).astype(np.float32)
+    motion = prepare_motion(poses, trans, rest, 30.0, ExportSettings(root="ground"), expressions)
+    world, glb = _glb_positions(write_glb(tmp_path / "motion.glb", motion))
+    fk = _fk(poses, trans, rest)
+    np.testing.assert_allclose(world - world[:, :1], fk - fk[:, :1], atol=1e-4)  # the pose
+    assert world[0, [7, 8, 10, 11], 1].min() == pytest.approx(0.0, abs=1e-4)  # on the floor
+    gltf = glb["gltf"]
+    assert [n.name for n in gltf.nodes] == list(SMPLX_JOINT_NAMES)
+    assert len(gltf.skins[0].joints) == 55 and glb["frames"] == 12
+    extras = gltf.animations[0].extras["flame_expressions"]
+    read = glb["read"](extras["accessor"], 1).reshape(extras["frames"], extras["coefficients"])
+    np.testing.assert_allclose(read, expressions, atol=1e-6)
+
+
+def test_the_khronos_validator_finds_no_error_in_a_glb(tmp_path):
+    """The reference glTF validator (npm ``gltf-validator``, which .ci/run installs into
+    .ci/node): 0 errors, 0 warnings."""
+    import json
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from globaldiff.export import write_glb
+
+    modules = Path(os.environ.get("GLTF_VALIDATOR_DIR", Path(__file__).parents[1] / ".ci" / "node"))
+    if shutil.which("node") is None or not (modules / "node_modules" / "gltf-validator").is_dir():
+        pytest.skip(
+            f"no node or no gltf-validator in {modules} (npm install --prefix {modules} gltf-validator)"
+        )
+    poses, trans, rest = _motion()
+    path = write_glb(tmp_path / "motion.glb", prepare_motion(
+        poses, trans, rest, 30.0, ExportSettings(), np.zeros((12, 100), np.float32)
+    ))  # fmt: skip
+    script = (
+        "const v = require('gltf-validator'); const fs = require('fs');"
+        "v.validateBytes(new Uint8Array(fs.readFileSync(process.argv[1])))"
+        ".then(r => console.log(JSON.stringify(r.issues)));"
+    )
+    done = subprocess.run(
+        ["node", "-e", script, str(path)], cwd=modules, capture_output=True, text=True, timeout=120,
+        env={**os.environ, "NODE_PATH": str(modules / "node_modules")},
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    issues = json.loads(done.stdout)
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]

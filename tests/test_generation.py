@@ -273,22 +273,23 @@ def test_a_checkpoint_of_the_official_script_writes_motion(tmp_path, monkeypatch
     assert motion.num_frames == 75 and np.isfinite(motion.poses).all()
 
 
-def test_generation_writes_bvh_beside_or_instead_of_the_npz(generator_ckpt, tmp_path):
-    """``format=[npz,bvh]``: the BVH holds the npz's frames on the speaker's body (its joints are
-    the project's FK of the npz: tests/test_export.py)."""
+def test_generation_writes_bvh_and_glb_beside_or_instead_of_the_npz(generator_ckpt, tmp_path):
+    """``format=[npz,bvh,glb]``: the BVH holds the npz's frames on the speaker's body (its joints
+    are the project's FK of the npz: tests/test_export.py)."""
     from globaldiff.cli.generate import generate
 
     write_speech(tmp_path / "in" / "x.wav", 1.5)
     common = [f"ckpt_path={generator_ckpt}", f"speech_path={tmp_path / 'in'}", "speaker=2",
               "render=false", "progress=false"]  # fmt: skip
     both = compose_config(
-        tmp_path, [*common, f"out_dir={tmp_path / 'both'}", "format=[npz,bvh]"],
+        tmp_path, [*common, f"out_dir={tmp_path / 'both'}", "format=[npz,bvh,glb]"],
         config_name="generate",
     )  # fmt: skip
     paths = generate(both)["outputs"][0]
-    assert set(paths) == {"npz", "bvh"}
+    assert set(paths) == {"npz", "bvh", "glb"}
     frames = len(np.load(paths["npz"])["poses"])
     assert f"Frames: {frames}\n" in paths["bvh"].read_text()
+    assert paths["glb"].read_bytes()[:4] == b"glTF"
     only = compose_config(
         tmp_path, [*common, f"out_dir={tmp_path / 'only'}", "format=bvh"], config_name="generate"
     )

@@ -1,5 +1,5 @@
-"""Motion out of BEAT2 npz into the formats animation tools read: BVH (Blender, MotionBuilder,
-Unity and Unreal through their importers).
+"""Motion out of BEAT2 npz into the formats animation tools read: BVH and glTF 2.0 binary (.glb)
+(Blender, MotionBuilder, Unity and Unreal through their importers).
 
 A BVH file here is the SMPL-X joint tree with a speaker's rest offsets (``OFFSET`` = rest joint
 minus its parent's; the root's zero), and per frame the root translation and
@@ -8,6 +8,13 @@ every joint's *local* rotation as Euler angles in degrees, in the order :data:`E
 world positions are the project's forward kinematics (``Skeleton.positions_from_local``), since
 both compute ``q_k = q_p(k) + G_p(k) (t_k - t_p(k))`` (tests/test_export.py checks it with
 ``bvhio`` to 1e-4 m).
+
+A .glb file (:func:`glb_bytes`) holds one node per joint in the SMPL-X tree, each at its rest
+offset from its parent, a skin over them (inverse bind matrices of the rest pose), and one
+animation: every joint's local rotation as a quaternion channel and the root's translation,
+linear interpolation at the motion's frame times. The 100 FLAME expression values per frame ride
+along as a float accessor named in the animation's ``extras`` (``flame_expressions``). glTF is in
+metres, ``y`` up, by its specification, whatever the ``units`` setting.
 
 Options shared by every format (:class:`ExportSettings`): where the root goes (``keep``,
 ``inplace``: the horizontal root motion removed; ``ground``: the first frame's pelvis over the
@@ -31,14 +38,16 @@ __all__ = [
     "ROOT_MODES",
     "ExportSettings",
     "bvh_text",
+    "glb_bytes",
     "prepare_motion",
     "write_bvh",
+    "write_glb",
 ]
 
 EULER_ORDER = "ZXY"  # the BVH channel order, intrinsic: R = Rz @ Rx @ Ry
 ROOT_MODES = ("keep", "inplace", "ground")
 UNITS = {"m": 1.0, "cm": 100.0}
-FORMATS = ("bvh",)
+FORMATS = ("bvh", "glb")
 _FOOT_JOINTS = (7, 8, 10, 11)  # ankles and feet: what stands on the floor
 
 
@@ -72,6 +81,7 @@ class PreparedMotion:
     translation: np.ndarray
     rest_joints: np.ndarray
     fps: float
+    expressions: np.ndarray | None = None  # (T, 100) FLAME coefficients, where the file has them
 
 
 def prepare_motion(
@@ -80,14 +90,18 @@ def prepare_motion(
     rest_joints: np.ndarray,
     fps: float,
     settings: ExportSettings,
+    expressions: np.ndarray | None = None,
 ) -> PreparedMotion:
-    """BEAT2 ``poses (T, 165)`` (local axis-angle) and ``trans (T, 3)`` at ``fps``, posed on
-    ``rest_joints (55, 3)``, cut, resampled and placed as ``settings`` say."""
+    """BEAT2 ``poses (T, 165)`` (local axis-angle), ``trans (T, 3)`` and ``expressions (T, 100)``
+    at ``fps``, posed on ``rest_joints (55, 3)``, cut, resampled and placed as ``settings`` say."""
     from .data.beat2 import Beat2Motion, resample_motion
 
     poses = np.asarray(poses, dtype=np.float32).reshape(len(poses), -1, 3)
     trans = np.asarray(trans, dtype=np.float32)
-    poses, trans = poses[settings.start : settings.stop], trans[settings.start : settings.stop]
+    frames = slice(settings.start, settings.stop)
+    poses, trans = poses[frames], trans[frames]
+    if expressions is not None:
+        expressions = np.asarray(expressions, dtype=np.float32)[frames]
     if len(poses) == 0:
         raise ValueError(
             f"the frame range {settings.start}:{settings.stop} selects no frames of the motion"
@@ -95,11 +109,13 @@ def prepare_motion(
     if settings.fps is not None and settings.fps != fps:
         motion = Beat2Motion(
             path=Path("motion.npz"), poses=poses, trans=trans,
-            expressions=np.zeros((len(poses), 100), np.float32), betas=np.zeros(10, np.float32),
-            fps=fps, gender="neutral", model="smplx2020",
+            expressions=np.zeros((len(poses), 100), np.float32) if expressions is None else expressions,
+            betas=np.zeros(10, np.float32), fps=fps, gender="neutral", model="smplx2020",
         )  # fmt: skip
+        had_expressions = expressions is not None
         motion = resample_motion(motion, settings.fps)
         poses, trans, fps = motion.poses, motion.trans, settings.fps
+        expressions = motion.expressions if had_expressions else None
     rotations = axis_angle_to_matrix(torch.from_numpy(np.ascontiguousarray(poses))).numpy()
     rest_joints = np.asarray(rest_joints, dtype=np.float64)
     trans = trans.astype(np.float64)
@@ -112,7 +128,7 @@ def prepare_motion(
         )[0].numpy()
         shift = np.array([-first[0, 0], -first[list(_FOOT_JOINTS), 1].min(), -first[0, 2]])
         trans = trans + shift
-    return PreparedMotion(rotations.astype(np.float64), trans, rest_joints, float(fps))
+    return PreparedMotion(rotations.astype(np.float64), trans, rest_joints, float(fps), expressions)
 
 
 def _euler_degrees(rotations: np.ndarray) -> np.ndarray:
@@ -177,4 +193,119 @@ def write_bvh(path: str | Path, motion: PreparedMotion, units: str = "cm") -> Pa
     path = Path(path)
     with atomic_output(path) as tmp:
         tmp.write_text(bvh_text(motion, units))
+    return path
+
+
+def _quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
+    """``(T, J, 3, 3)`` -> glTF quaternions ``(T, J, 4)`` ``(x, y, z, w)``, each joint's sign kept
+    continuous over time (a flip would make linear interpolation turn the long way round)."""
+    from .kinematics import matrix_to_quaternion
+
+    wxyz = matrix_to_quaternion(torch.from_numpy(rotations)).numpy()
+    for t in range(1, len(wxyz)):
+        flip = (wxyz[t] * wxyz[t - 1]).sum(-1) < 0
+        wxyz[t, flip] *= -1
+    return np.concatenate((wxyz[..., 1:], wxyz[..., :1]), axis=-1)
+
+
+_ACCESSOR_TYPES = {1: "SCALAR", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
+
+
+class _GlbBuffer:
+    """The binary chunk of a .glb and the JSON that describes it: accessors of float32 arrays."""
+
+    def __init__(self) -> None:
+        self.data = bytearray()
+        self.views: list[dict] = []
+        self.accessors: list[dict] = []
+
+    def add(self, array: np.ndarray, width: int, bounds: bool = False) -> int:
+        array = np.ascontiguousarray(array, dtype="<f4").reshape(-1, width)
+        self.views.append({"buffer": 0, "byteOffset": len(self.data), "byteLength": array.nbytes})
+        self.data += array.tobytes()
+        self.data += b"\0" * (-len(self.data) % 4)
+        accessor = {
+            "bufferView": len(self.views) - 1, "componentType": 5126, "count": len(array),
+            "type": _ACCESSOR_TYPES[width],
+        }  # fmt: skip
+        if bounds:  # required for animation inputs and positions
+            accessor["min"] = array.min(axis=0).tolist()
+            accessor["max"] = array.max(axis=0).tolist()
+        self.accessors.append(accessor)
+        return len(self.accessors) - 1
+
+
+def glb_bytes(motion: PreparedMotion, name: str = "motion") -> bytes:
+    """The glTF 2.0 binary of ``motion``: the joint node tree with a skin, one animation with a
+    rotation channel per joint and the root's translation, expressions in ``extras``."""
+    import json
+    import struct
+
+    rest = motion.rest_joints.astype(np.float64)
+    frames = len(motion.rotations)
+    buffer = _GlbBuffer()
+    nodes = []
+    for joint, parent in enumerate(SMPLX_PARENTS):
+        offset = rest[joint] - rest[parent] if parent >= 0 else rest[0]
+        nodes.append({"name": SMPLX_JOINT_NAMES[joint], "translation": offset.tolist()})
+    for joint, parent in enumerate(SMPLX_PARENTS[1:], start=1):
+        nodes[parent].setdefault("children", []).append(joint)
+    # The rest pose's world transform of each joint is a translation to its rest position.
+    inverse_bind = np.tile(np.eye(4), (len(rest), 1, 1))
+    inverse_bind[:, :3, 3] = -rest
+    bind = buffer.add(inverse_bind.transpose(0, 2, 1), 16)  # glTF matrices are column-major
+    times = buffer.add(np.arange(frames) / motion.fps, 1, bounds=True)
+    samplers, channels = [], []
+    quaternions = _quaternions_xyzw(motion.rotations)
+    for joint in range(len(rest)):
+        samplers.append({"input": times, "output": buffer.add(quaternions[:, joint], 4)})
+        channels.append({"sampler": joint, "target": {"node": joint, "path": "rotation"}})
+    samplers.append({"input": times, "output": buffer.add(motion.translation + rest[0], 3)})
+    channels.append({"sampler": len(samplers) - 1, "target": {"node": 0, "path": "translation"}})
+    animation: dict = {"name": name, "samplers": samplers, "channels": channels}
+    if motion.expressions is not None:
+        animation["extras"] = {
+            "flame_expressions": {
+                "accessor": buffer.add(motion.expressions, 1),
+                "frames": frames, "coefficients": int(motion.expressions.shape[1]),
+                "fps": motion.fps, "layout": "row-major (frames, coefficients)",
+            }
+        }  # fmt: skip
+        buffer.accessors[-1]["count"] = int(motion.expressions.size)
+    document = {
+        "asset": {"version": "2.0", "generator": "globaldiff-export"},
+        "scene": 0,
+        "scenes": [{"name": name, "nodes": [0]}],
+        "nodes": nodes,
+        "skins": [
+            {
+                "name": "smplx",
+                "joints": list(range(len(rest))),
+                "skeleton": 0,
+                "inverseBindMatrices": bind,
+            }
+        ],
+        "animations": [animation],
+        "buffers": [{"byteLength": len(buffer.data)}],
+        "bufferViews": buffer.views,
+        "accessors": buffer.accessors,
+    }
+    text = json.dumps(document, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 4)
+    binary = bytes(buffer.data)
+    total = 12 + 8 + len(text) + 8 + len(binary)
+    return b"".join((
+        struct.pack("<4sII", b"glTF", 2, total),
+        struct.pack("<I4s", len(text), b"JSON"), text,
+        struct.pack("<I4s", len(binary), b"BIN\0"), binary,
+    ))  # fmt: skip
+
+
+def write_glb(path: str | Path, motion: PreparedMotion) -> Path:
+    """Write :func:`glb_bytes` to ``path`` atomically."""
+    from .utils.io import atomic_output
+
+    path = Path(path)
+    with atomic_output(path) as tmp:
+        tmp.write_bytes(glb_bytes(motion, path.stem))
     return path

@@ -274,7 +274,7 @@ class SpeechToMotion:
         """Write ``{stem}.npz`` and the other ``formats`` (``bvh``: :mod:`globaldiff.export`)
         (+ ``.mp4``, ``.gif``) in ``out_dir``; all appear together or none."""
         from .data.beat2 import save_beat2_motion
-        from .export import FORMATS, ExportSettings, prepare_motion, write_bvh
+        from .export import FORMATS, ExportSettings, prepare_motion, write_bvh, write_glb
         from .visualization import render_video
 
         unknown = sorted(set(formats) - {"npz", *FORMATS})
@@ -294,16 +294,19 @@ class SpeechToMotion:
                     tmp["npz"], result.poses, result.trans, result.expressions, result.betas,
                     fps=result.fps,
                 )  # fmt: skip
-            if "bvh" in tmp:
+            if {"bvh", "glb"} & set(tmp):
                 from .kinematics import Skeleton
 
                 rest = result.rest_joints
                 rest = Skeleton.smplx().rest_joints.numpy() if rest is None else rest
                 settings = ExportSettings()
-                write_bvh(
-                    tmp["bvh"], prepare_motion(result.poses, result.trans, rest, result.fps, settings),
-                    settings.units,
-                )  # fmt: skip
+                prepared = prepare_motion(
+                    result.poses, result.trans, rest, result.fps, settings, result.expressions
+                )
+                if "bvh" in tmp:
+                    write_bvh(tmp["bvh"], prepared, settings.units)
+                if "glb" in tmp:
+                    write_glb(tmp["glb"], prepared)
             if render or gif:
                 render_video(
                     tmp.get("video"), {f"generated (speaker {result.speaker})": result.positions},

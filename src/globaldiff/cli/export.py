@@ -1,6 +1,6 @@
-"""``globaldiff-export``: BEAT2 npz motion (generated, ground truth, any method's) to BVH.
+"""``globaldiff-export``: BEAT2 npz motion (generated, ground truth, any method's) to BVH or glTF.
 
-globaldiff-export MOTION [MOTION ...] --out DIR [--format bvh] [--root keep|inplace|ground]
+globaldiff-export MOTION [MOTION ...] --out DIR [--format bvh,glb] [--root keep|inplace|ground]
     [--units cm|m] [--fps F] [--frames START:STOP] [--rest-joints TABLE [--speaker N]]
 
 MOTION: BEAT2 npz files or folders of them. The skeleton: the speaker's rest joints from a
@@ -101,7 +101,7 @@ def export_files(
     from tqdm.auto import tqdm
 
     from ..data.beat2 import load_beat2_motion
-    from ..export import FORMATS, prepare_motion, write_bvh
+    from ..export import FORMATS, prepare_motion, write_bvh, write_glb
 
     unknown = sorted(set(formats) - set(FORMATS))
     if unknown:
@@ -112,7 +112,9 @@ def export_files(
             motion = load_beat2_motion(path, expected_fps=None)
             rest = _rest_joints(rest_joint_table, speaker, path)
             poses = motion.poses.reshape(motion.num_frames, -1)
-            prepared.append((path, prepare_motion(poses, motion.trans, rest, motion.fps, settings)))
+            prepared.append((path, prepare_motion(
+                poses, motion.trans, rest, motion.fps, settings, motion.expressions
+            )))  # fmt: skip
         except (FileNotFoundError, KeyError, ValueError) as error:
             bad.append(str(error))
     if bad:
@@ -122,6 +124,8 @@ def export_files(
     for path, motion in tqdm(prepared, desc="exporting", unit="file", disable=not progress):
         if "bvh" in formats:
             written.append(write_bvh(out_dir / f"{path.stem}.bvh", motion, settings.units))
+        if "glb" in formats:
+            written.append(write_glb(out_dir / f"{path.stem}.glb", motion))
     return written
 
 

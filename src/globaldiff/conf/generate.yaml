@@ -13,8 +13,8 @@ ckpt_path: ???
 speech_path: ???
 speaker: ???
 out_dir: ${paths.output_dir}/generated
-# What to write: npz (BEAT2), bvh (globaldiff-export's BVH, in cm, the speaker's body), or
-# several: format=[npz,bvh].
+# What to write: npz (BEAT2), bvh (globaldiff-export's BVH, in cm), glb (glTF 2.0 binary, in m),
+# on the speaker's body, or several: format=[npz,bvh,glb].
 format: [npz]
 # The skeleton video (MP4 with the speech muxed in); false writes only the npz.
 render: true
