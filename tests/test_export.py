@@ -227,3 +227,55 @@ def test_the_khronos_validator_finds_no_error_in_a_glb(tmp_path):
     assert done.returncode == 0, done.stderr
     issues = json.loads(done.stdout)
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+
+
+def _blender_python():
+    """Blender as a Python module (PyPI ``bpy`` 4.2 LTS) in a venv of its own: the one .ci/run
+    makes in .ci/bpy, or ``GLOBALDIFF_BLENDER_PYTHON``."""
+    import os
+    from pathlib import Path
+
+    given = os.environ.get("GLOBALDIFF_BLENDER_PYTHON")
+    path = Path(given) if given else Path(__file__).parents[1] / ".ci" / "bpy" / "bin" / "python"
+    if not path.is_file():
+        pytest.skip(
+            f"no Blender Python at {path} (python -m venv .ci/bpy && .ci/bpy/bin/pip install bpy==4.2.0)"
+        )
+    return path
+
+
+@pytest.mark.parametrize("kind", ["bvh", "glb"])
+def test_blender_imports_the_export_with_the_projects_forward_kinematics(tmp_path, kind):
+    """Real Blender imports the file as a user does: 55 bones, every frame, and both wrists and
+    two fingertips where the project's FK puts them (Blender's z-up axes mapped back) to 1e-3 m."""
+    import json
+    import subprocess
+    from pathlib import Path
+
+    from globaldiff.export import write_glb
+
+    python = _blender_python()
+    poses, trans, rest = _motion()
+    motion = prepare_motion(poses, trans, rest, 30.0, ExportSettings(units="m"))
+    path = (write_bvh(tmp_path / "m.bvh", motion, "m") if kind == "bvh"
+            else write_glb(tmp_path / "m.glb", motion))  # fmt: skip
+    names = ["left_wrist", "right_wrist", "left_index3", "right_middle3"]
+    frames = [0, 3, 7, 11]
+    first = 1 if kind == "bvh" else 0  # Blender's BVH import starts at frame 1, glTF's at time 0
+    script = Path(__file__).with_name("blender_import.py")
+    done = subprocess.run(
+        [str(python), str(script), str(path), kind, "30", ",".join(names),
+         ",".join(str(f + first) for f in frames)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    line = next((x for x in done.stdout.splitlines() if x.startswith("BLENDER ")), None)
+    assert done.returncode == 0 and line, done.stdout[-2000:] + done.stderr[-2000:]
+    report = json.loads(line.removeprefix("BLENDER "))
+    assert report["bones"] == 55
+    assert report["frame_range"] == [first, first + 11]
+    fk = _fk(poses, trans, rest)
+    for frame in frames:
+        for name in names:
+            x, y, z = report["positions"][str(frame + first)][name]
+            expected = fk[frame, SMPLX_JOINT_NAMES.index(name)]
+            np.testing.assert_allclose([x, z, -y], expected, atol=1e-3, err_msg=f"{name} {frame}")
