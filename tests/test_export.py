@@ -279,3 +279,70 @@ def test_blender_imports_the_export_with_the_projects_forward_kinematics(tmp_pat
             x, y, z = report["positions"][str(frame + first)][name]
             expected = fk[frame, SMPLX_JOINT_NAMES.index(name)]
             np.testing.assert_allclose([x, z, -y], expected, atol=1e-3, err_msg=f"{name} {frame}")
+
+
+def _validate_glb(path):
+    """The Khronos validator's issues for ``path``, or a skip where it is not installed."""
+    import json
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    modules = Path(os.environ.get("GLTF_VALIDATOR_DIR", Path(__file__).parents[1] / ".ci" / "node"))
+    if shutil.which("node") is None or not (modules / "node_modules" / "gltf-validator").is_dir():
+        pytest.skip(f"no node or no gltf-validator in {modules}")
+    script = (
+        "const v = require('gltf-validator'); const fs = require('fs');"
+        "v.validateBytes(new Uint8Array(fs.readFileSync(process.argv[1])))"
+        ".then(r => console.log(JSON.stringify(r.issues)));"
+    )
+    done = subprocess.run(
+        ["node", "-e", script, str(path)], cwd=modules, capture_output=True, text=True, timeout=300,
+        env={**os.environ, "NODE_PATH": str(modules / "node_modules")},
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_with_an_smplx_model_the_glb_holds_the_skinned_body_and_its_expression_targets(tmp_path):
+    """``--smplx-model``: the mesh for the recording's betas, skinned to the model's own joints,
+    the 100 expression directions as morph targets that the animation's weights drive with the
+    recording's expressions; valid glTF. The model is a stand-in built by the face-vertex tests
+    (SMPL-X's keys, shapes and conventions, random values)."""
+    from globaldiff.cli.export import main
+    from globaldiff.data.beat2 import save_beat2_motion
+
+    from .metrics.test_face_vertices import write_standin_smplx
+
+    model = write_standin_smplx(tmp_path / "models" / "smplx" / "SMPLX_NEUTRAL_2020.npz")
+    poses, trans, _ = _motion()
+    rng = np.random.default_rng(5)
+    expressions = rng.standard_normal((12, 100)).astype(np.float32)
+    betas = rng.standard_normal(300).astype(np.float32)
+    save_beat2_motion(tmp_path / "in" / "2_scott_0_1_1.npz", poses, trans, expressions, betas)
+    assert main([str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--format", "glb",
+                 "--smplx-model", str(tmp_path / "models"), "--no-progress"]) == 0  # fmt: skip
+    path = tmp_path / "out" / "2_scott_0_1_1.glb"
+    with np.load(model) as data:
+        shaped = data["v_template"] + data["shapedirs"][..., :300] @ betas.astype(np.float64)
+        joints = data["J_regressor"] @ shaped
+        directions = data["shapedirs"][..., 300:400]
+    world, glb = _glb_positions(path)
+    np.testing.assert_allclose(world[:, :55], _fk(poses, trans, joints), atol=1e-4)
+    gltf, read = glb["gltf"], glb["read"]
+    primitive = gltf.meshes[0].primitives[0]
+    np.testing.assert_allclose(read(primitive.attributes.POSITION, 3), shaped, atol=1e-5)
+    assert len(primitive.targets) == 100
+    np.testing.assert_allclose(
+        read(primitive.targets[7]["POSITION"], 3), directions[..., 7], atol=1e-6
+    )
+    (weights,) = [c for c in gltf.animations[0].channels if c.target.path == "weights"]
+    sampler = gltf.animations[0].samplers[weights.sampler]
+    np.testing.assert_allclose(read(sampler.output, 1).reshape(12, 100), expressions, atol=1e-6)
+    issues = _validate_glb(path)
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+    with pytest.raises(SystemExit):  # an unknown option is argparse's
+        main(["x", "--out", "y", "--smplx"])
+    assert main([str(tmp_path / "in"), "--out", str(tmp_path / "o2"), "--smplx-model",
+                 str(tmp_path / "nowhere")]) == 2  # fmt: skip

@@ -13,8 +13,13 @@ A .glb file (:func:`glb_bytes`) holds one node per joint in the SMPL-X tree, eac
 offset from its parent, a skin over them (inverse bind matrices of the rest pose), and one
 animation: every joint's local rotation as a quaternion channel and the root's translation,
 linear interpolation at the motion's frame times. The 100 FLAME expression values per frame ride
-along as a float accessor named in the animation's ``extras`` (``flame_expressions``). glTF is in
-metres, ``y`` up, by its specification, whatever the ``units`` setting.
+along as a float accessor named in the animation's ``extras`` (``flame_expressions``). With a
+local SMPL-X model (:class:`SmplxMesh`), the file also holds the body mesh for the recording's
+betas, skinned to the joints (SMPL-X's linear blend skinning weights, the four largest per vertex),
+with the 100 expression directions as morph targets whose weights the animation drives; the
+skeleton is then the model's own joints for those betas. SMPL-X's pose-corrective blend shapes
+have no glTF counterpart and are left out. glTF is in metres, ``y`` up, by its specification,
+whatever the ``units`` setting.
 
 Options shared by every format (:class:`ExportSettings`): where the root goes (``keep``,
 ``inplace``: the horizontal root motion removed; ``ground``: the first frame's pelvis over the
@@ -37,6 +42,7 @@ __all__ = [
     "FORMATS",
     "ROOT_MODES",
     "ExportSettings",
+    "SmplxMesh",
     "bvh_text",
     "glb_bytes",
     "prepare_motion",
@@ -82,6 +88,52 @@ class PreparedMotion:
     rest_joints: np.ndarray
     fps: float
     expressions: np.ndarray | None = None  # (T, 100) FLAME coefficients, where the file has them
+
+
+@dataclass
+class SmplxMesh:
+    """The SMPL-X body for one set of betas, what a .glb needs of it: rest ``vertices (V, 3)``,
+    ``faces (F, 3)``, skinning ``weights (V, 55)``, the rest ``joints (55, 3)`` (the model's joint
+    regressor on those vertices) and the expression directions ``(V, 3, E)``."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    weights: np.ndarray
+    joints: np.ndarray
+    expression_dirs: np.ndarray
+
+    @classmethod
+    def from_model(
+        cls, model_path: str | Path, betas: np.ndarray | None = None, setting: str = "--smplx-model"
+    ) -> SmplxMesh:
+        """From a local SMPL-X npz (the file, or the folder holding ``smplx/SMPLX_NEUTRAL_2020.npz``),
+        shaped by ``betas`` (zero-padded or cut to the model's shape components)."""
+        from .metrics.face_vertices import smplx_model_file
+
+        path = smplx_model_file(Path(model_path), "NEUTRAL_2020", setting)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                model = {
+                    k: data[k] for k in ("v_template", "f", "weights", "J_regressor", "shapedirs")
+                }
+        except (OSError, ValueError, KeyError) as error:
+            raise ValueError(f"cannot read {path} as an SMPL-X model: {error}") from error
+        shapedirs = model["shapedirs"].astype(np.float64)
+        shape_dim = 300 if shapedirs.shape[2] >= 400 else 10  # SMPL-X 2020: 300 + 100
+        coefficients = np.zeros(shape_dim)
+        if betas is not None:
+            betas = np.asarray(betas, dtype=np.float64).reshape(-1)[:shape_dim]
+            coefficients[: len(betas)] = betas
+        vertices = (
+            model["v_template"].astype(np.float64) + shapedirs[..., :shape_dim] @ coefficients
+        )
+        regressor = model["J_regressor"]
+        regressor = regressor.toarray() if hasattr(regressor, "toarray") else np.asarray(regressor)
+        return cls(
+            vertices=vertices, faces=model["f"].astype(np.uint32),
+            weights=model["weights"].astype(np.float64), joints=regressor @ vertices,
+            expression_dirs=shapedirs[..., shape_dim : shape_dim + 100],
+        )  # fmt: skip
 
 
 def prepare_motion(
@@ -209,6 +261,7 @@ def _quaternions_xyzw(rotations: np.ndarray) -> np.ndarray:
 
 
 _ACCESSOR_TYPES = {1: "SCALAR", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
+_COMPONENT_TYPES = {"<f4": 5126, "u1": 5121, "<u4": 5125}
 
 
 class _GlbBuffer:
@@ -219,14 +272,20 @@ class _GlbBuffer:
         self.views: list[dict] = []
         self.accessors: list[dict] = []
 
-    def add(self, array: np.ndarray, width: int, bounds: bool = False) -> int:
-        array = np.ascontiguousarray(array, dtype="<f4").reshape(-1, width)
-        self.views.append({"buffer": 0, "byteOffset": len(self.data), "byteLength": array.nbytes})
+    def add(
+        self, array: np.ndarray, width: int, bounds: bool = False, dtype: str = "<f4",
+        target: int | None = None,
+    ) -> int:  # fmt: skip
+        array = np.ascontiguousarray(array, dtype=dtype).reshape(-1, width)
+        view = {"buffer": 0, "byteOffset": len(self.data), "byteLength": array.nbytes}
+        if target is not None:
+            view["target"] = target
+        self.views.append(view)
         self.data += array.tobytes()
         self.data += b"\0" * (-len(self.data) % 4)
         accessor = {
-            "bufferView": len(self.views) - 1, "componentType": 5126, "count": len(array),
-            "type": _ACCESSOR_TYPES[width],
+            "bufferView": len(self.views) - 1, "componentType": _COMPONENT_TYPES[dtype],
+            "count": len(array), "type": _ACCESSOR_TYPES[width],
         }  # fmt: skip
         if bounds:  # required for animation inputs and positions
             accessor["min"] = array.min(axis=0).tolist()
@@ -235,9 +294,36 @@ class _GlbBuffer:
         return len(self.accessors) - 1
 
 
-def glb_bytes(motion: PreparedMotion, name: str = "motion") -> bytes:
+def _mesh_node(buffer: _GlbBuffer, mesh: SmplxMesh) -> dict:
+    """The skinned SMPL-X mesh with its expression morph targets: the glTF ``mesh`` object."""
+    order = np.argsort(-mesh.weights, axis=1)[:, :4]
+    weights = np.take_along_axis(mesh.weights, order, axis=1)
+    weights = weights / weights.sum(axis=1, keepdims=True)
+    order[weights == 0] = 0  # unused slots: joint 0 at weight 0
+    attributes = {
+        "POSITION": buffer.add(mesh.vertices, 3, bounds=True, target=34962),
+        "JOINTS_0": buffer.add(order, 4, dtype="u1", target=34962),
+        "WEIGHTS_0": buffer.add(weights, 4, target=34962),
+    }
+    count = mesh.expression_dirs.shape[2]
+    targets = [
+        {"POSITION": buffer.add(mesh.expression_dirs[..., k], 3, bounds=True, target=34962)}
+        for k in range(count)
+    ]
+    indices = buffer.add(mesh.faces.reshape(-1), 1, dtype="<u4", target=34963)
+    return {
+        "name": "smplx",
+        "primitives": [{"attributes": attributes, "indices": indices, "targets": targets}],
+        "weights": [0.0] * count,
+        "extras": {"targetNames": [f"expression_{k:03d}" for k in range(count)]},
+    }
+
+
+def glb_bytes(motion: PreparedMotion, name: str = "motion", mesh: SmplxMesh | None = None) -> bytes:
     """The glTF 2.0 binary of ``motion``: the joint node tree with a skin, one animation with a
-    rotation channel per joint and the root's translation, expressions in ``extras``."""
+    rotation channel per joint and the root's translation, expressions in ``extras``; with
+    ``mesh`` (posed on the same rest joints), the skinned body whose expression morph targets
+    the animation's ``weights`` channel drives."""
     import json
     import struct
 
@@ -263,19 +349,32 @@ def glb_bytes(motion: PreparedMotion, name: str = "motion") -> bytes:
     samplers.append({"input": times, "output": buffer.add(motion.translation + rest[0], 3)})
     channels.append({"sampler": len(samplers) - 1, "target": {"node": 0, "path": "translation"}})
     animation: dict = {"name": name, "samplers": samplers, "channels": channels}
-    if motion.expressions is not None:
+    expressions = motion.expressions
+    if mesh is not None and expressions is None:
+        expressions = np.zeros((frames, mesh.expression_dirs.shape[2]), np.float32)
+    if expressions is not None:
+        values = buffer.add(expressions.reshape(-1), 1)
         animation["extras"] = {
             "flame_expressions": {
-                "accessor": buffer.add(motion.expressions, 1),
-                "frames": frames, "coefficients": int(motion.expressions.shape[1]),
+                "accessor": values, "frames": frames, "coefficients": int(expressions.shape[1]),
                 "fps": motion.fps, "layout": "row-major (frames, coefficients)",
             }
         }  # fmt: skip
-        buffer.accessors[-1]["count"] = int(motion.expressions.size)
+    scene_nodes, meshes = [0], []
+    if mesh is not None:
+        if not np.allclose(mesh.joints, rest, atol=1e-5):
+            raise ValueError("the mesh's joints are not the rest joints the motion is posed on")
+        meshes.append(_mesh_node(buffer, mesh))
+        nodes.append({"name": "body", "mesh": 0, "skin": 0})
+        scene_nodes.append(len(nodes) - 1)
+        samplers.append({"input": times, "output": values})
+        channels.append(
+            {"sampler": len(samplers) - 1, "target": {"node": len(nodes) - 1, "path": "weights"}}
+        )
     document = {
         "asset": {"version": "2.0", "generator": "globaldiff-export"},
         "scene": 0,
-        "scenes": [{"name": name, "nodes": [0]}],
+        "scenes": [{"name": name, "nodes": scene_nodes}],
         "nodes": nodes,
         "skins": [
             {
@@ -286,6 +385,7 @@ def glb_bytes(motion: PreparedMotion, name: str = "motion") -> bytes:
             }
         ],
         "animations": [animation],
+        **({"meshes": meshes} if meshes else {}),
         "buffers": [{"byteLength": len(buffer.data)}],
         "bufferViews": buffer.views,
         "accessors": buffer.accessors,
@@ -301,11 +401,11 @@ def glb_bytes(motion: PreparedMotion, name: str = "motion") -> bytes:
     ))  # fmt: skip
 
 
-def write_glb(path: str | Path, motion: PreparedMotion) -> Path:
+def write_glb(path: str | Path, motion: PreparedMotion, mesh: SmplxMesh | None = None) -> Path:
     """Write :func:`glb_bytes` to ``path`` atomically."""
     from .utils.io import atomic_output
 
     path = Path(path)
     with atomic_output(path) as tmp:
-        tmp.write_bytes(glb_bytes(motion, path.stem))
+        tmp.write_bytes(glb_bytes(motion, path.stem, mesh))
     return path

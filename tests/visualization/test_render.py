@@ -92,6 +92,7 @@ def test_side_by_side_video_with_speech_and_gif(tmp_path):
         audio_path=speech,
         gif_path=tmp_path / "clip.gif",
         panel_size=128,
+        view="front",
     )
     frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(written["video"]))
     assert frames == 60 and seconds == pytest.approx(2.0, abs=0.05)
@@ -152,3 +153,38 @@ def test_render_and_trajectory_commands(tmp_path, capsys):
     assert code == 0 and (tmp_path / "tip.png").is_file()
     assert "mean acceleration" in capsys.readouterr().out
     assert analyze_main(["fingertip-trajectory", "--motion", str(a), "--out", "x.png"]) == 2
+
+
+def test_the_3d_view_shows_depth_motion_that_the_front_view_cannot():
+    """A wrist and its fingers moving straight towards the camera: the same picture in the flat
+    front view, another in the perspective view (front-left and side cameras)."""
+    from globaldiff.visualization import PerspectiveRenderer
+
+    rest = Skeleton.smplx().rest_joints.numpy()
+    still = np.repeat(rest[None], 2, axis=0)
+    moved = still.copy()
+    moved[1, [21, *range(40, 55)], 2] += 0.3  # the right hand, 30 cm towards +z (the front)
+    front = SkeletonRenderer({"x": moved}, panel_size=160)
+    assert np.array_equal(front.frame(0)[:-24], front.frame(1)[:-24])  # (the clock below)
+    renderer = PerspectiveRenderer({"ground truth": still, "generated": moved})
+    assert renderer.size == (1280, 720)
+    first, second = renderer.frame(0), renderer.frame(1)
+    assert first.shape == (720, 1280, 3)
+    changed = np.abs(first.astype(int) - second.astype(int)).sum(-1) > 0
+    changed[-24:] = False  # the clock
+    assert not changed[:, :640].any()  # the still panel stays
+    assert changed[:, 640:].sum() > 200  # the moving hand shows in both of its cameras
+    assert changed[:, 640:1024].any() and changed[:, 1024:].any()
+
+
+def test_render_video_writes_the_3d_view_by_default(tmp_path):
+    import imageio.v3 as iio
+
+    poses, trans = wobbling_motion(frames=20)
+    positions = motion_positions(poses, trans)
+    written = render_video(tmp_path / "clip.mp4", {"a": positions, "b": positions})
+    assert iio.imread(written["video"], index=0).shape == (720, 1280, 3)
+    written = render_video(tmp_path / "small.mp4", {"a": positions}, size=(640, 360))
+    assert iio.imread(written["video"], index=0).shape == (368, 640, 3)  # H.264: multiples of 16
+    with pytest.raises(ValueError, match="view must be one of"):
+        render_video(tmp_path / "x.mp4", {"a": positions}, view="top")

@@ -2,10 +2,13 @@
 
 globaldiff-export MOTION [MOTION ...] --out DIR [--format bvh,glb] [--root keep|inplace|ground]
     [--units cm|m] [--fps F] [--frames START:STOP] [--rest-joints TABLE [--speaker N]]
+    [--smplx-model PATH]
 
 MOTION: BEAT2 npz files or folders of them. The skeleton: the speaker's rest joints from a
 per-speaker table (the ``rest_joint_position_by_speaker.mat`` the data config reads; the speaker
-from ``--speaker`` or from each file's BEAT2 id), else SMPL-X's neutral body. Every input is
+from ``--speaker`` or from each file's BEAT2 id), else SMPL-X's neutral body; with ``--smplx-model`` (a local SMPL-X
+model: the file, or the folder holding ``smplx/SMPLX_NEUTRAL_2020.npz``), the model's own joints for
+each file's betas, and the .glb holds the skinned mesh with the expressions as morph targets. Every input is
 checked before anything is written; each bad file gets one line, and the command exits 2.
 """
 
@@ -49,6 +52,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--frames", type=_frame_range, metavar="START:STOP", help="a frame range")
     parser.add_argument("--rest-joints", type=Path, help="per-speaker rest joints (.mat/.npz)")
     parser.add_argument("--speaker", type=int, help="speaker id in --rest-joints")
+    parser.add_argument(
+        "--smplx-model", type=Path,
+        help="a local SMPL-X model (file or folder): the body mesh in the .glb, and its joints",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -94,6 +101,7 @@ def export_files(
     rest_joint_table: Path | None = None,
     speaker: int | None = None,
     progress: bool = True,
+    smplx_model: Path | None = None,
 ) -> list[Path]:
     """Export every motion file of ``paths`` (files or folders) into ``out_dir``; returns the
     written files. Every input is read and checked first: a ``ValueError`` lists each bad one
@@ -101,18 +109,27 @@ def export_files(
     from tqdm.auto import tqdm
 
     from ..data.beat2 import load_beat2_motion
-    from ..export import FORMATS, prepare_motion, write_bvh, write_glb
+    from ..export import FORMATS, SmplxMesh, prepare_motion, write_bvh, write_glb
 
     unknown = sorted(set(formats) - set(FORMATS))
     if unknown:
         raise ValueError(f"unknown formats {unknown}: choose among {list(FORMATS)}")
+    if smplx_model is not None and rest_joint_table is not None:
+        raise ValueError(
+            "give --rest-joints or --smplx-model (whose joints the body then has), not both"
+        )
     prepared, bad = [], []
     for path in _inputs(paths):
         try:
             motion = load_beat2_motion(path, expected_fps=None)
-            rest = _rest_joints(rest_joint_table, speaker, path)
+            mesh = None
+            if smplx_model is not None:
+                mesh = SmplxMesh.from_model(smplx_model, motion.betas)
+                rest = mesh.joints
+            else:
+                rest = _rest_joints(rest_joint_table, speaker, path)
             poses = motion.poses.reshape(motion.num_frames, -1)
-            prepared.append((path, prepare_motion(
+            prepared.append((path, mesh, prepare_motion(
                 poses, motion.trans, rest, motion.fps, settings, motion.expressions
             )))  # fmt: skip
         except (FileNotFoundError, KeyError, ValueError) as error:
@@ -121,11 +138,11 @@ def export_files(
         raise ValueError("\n".join(bad))
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for path, motion in tqdm(prepared, desc="exporting", unit="file", disable=not progress):
+    for path, mesh, motion in tqdm(prepared, desc="exporting", unit="file", disable=not progress):
         if "bvh" in formats:
             written.append(write_bvh(out_dir / f"{path.stem}.bvh", motion, settings.units))
         if "glb" in formats:
-            written.append(write_glb(out_dir / f"{path.stem}.glb", motion))
+            written.append(write_glb(out_dir / f"{path.stem}.glb", motion, mesh))
     return written
 
 
@@ -142,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         written = export_files(
             args.motion, args.out, [f.strip() for f in args.format.split(",") if f.strip()],
             settings, args.rest_joints, args.speaker, progress=not args.no_progress,
+            smplx_model=args.smplx_model,
         )  # fmt: skip
     except (FileNotFoundError, KeyError, ValueError) as error:
         for line in str(error).splitlines():

@@ -16,6 +16,13 @@ from ..utils.console import quiet_third_party
 __all__ = ["load_labelled_motions", "main"]
 
 
+def _size(text: str) -> tuple[int, int]:
+    width, sep, height = text.lower().partition("x")
+    if not sep or not width.isdigit() or not height.isdigit():
+        raise argparse.ArgumentTypeError(f"--size takes WIDTHxHEIGHT, e.g. 1280x720, got {text!r}")
+    return int(width), int(height)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="globaldiff-render", description=__doc__.split("\n\n")[0])
     parser.add_argument("motions", type=Path, nargs="+", help="BEAT2 npz files, one panel each")
@@ -36,7 +43,19 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--start", type=int, default=0, help="first frame (default 0)")
     parser.add_argument("--frames", type=int, help="number of frames (default: all)")
     parser.add_argument(
-        "--panel-size", type=int, default=384, help="pixels per panel (default 384)"
+        "--view", choices=("3d", "front"), default="3d",
+        help="3d: perspective cameras from the front-left and the side over a floor (default); "
+        "front: the flat front view",
+    )  # fmt: skip
+    parser.add_argument(
+        "--size", type=_size, default=(1280, 720), metavar="WxH",
+        help="frame size of the 3d view (default 1280x720)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--panel-size",
+        type=int,
+        default=384,
+        help="pixels per panel of the front view (default 384)",
     )
     return parser
 
@@ -83,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
                 audio = write_speech_segment(audio, Path(scratch) / "speech.wav", args.start, stop)
             written = render_video(
                 args.out, motions, audio_path=audio, gif_path=args.gif,
-                panel_size=args.panel_size, progress=True,
+                panel_size=args.panel_size, progress=True, view=args.view, size=args.size,
             )  # fmt: skip
     except (FileNotFoundError, KeyError, ValueError) as error:
         console.print(f"[red]error:[/red] {error}", highlight=False)

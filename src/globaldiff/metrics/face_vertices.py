@@ -47,13 +47,14 @@ def _import_smplx():
     return smplx
 
 
-def _model_file(model_path: Path, gender: str) -> Path:
+def smplx_model_file(model_path: Path, gender: str, setting: str = "face_model_path") -> Path:
     """The SMPL-X npz: ``model_path`` itself, ``model_path/smplx/SMPLX_{GENDER}.npz`` (the layout
-    ``smplx.create`` expects) or ``model_path/SMPLX_{GENDER}.npz``."""
+    ``smplx.create`` expects) or ``model_path/SMPLX_{GENDER}.npz``; ``setting`` names the option
+    that gave it, in the messages."""
     name = f"SMPLX_{gender.upper()}.npz"
     if not model_path.exists():
         raise FileNotFoundError(
-            f"SMPL-X model not found at {model_path} (face_model_path): download the SMPL-X model "
+            f"SMPL-X model not found at {model_path} ({setting}): download the SMPL-X model "
             f"files and pass the folder that holds smplx/{name} (or the file itself)"
         )
     if model_path.is_file():
@@ -63,7 +64,7 @@ def _model_file(model_path: Path, gender: str) -> Path:
         if candidate.is_file():
             return candidate
     raise FileNotFoundError(
-        f"no SMPL-X model file {name} in {model_path} (face_model_path): expected "
+        f"no SMPL-X model file {name} in {model_path} ({setting}): expected "
         f"{candidates[0]} (or {candidates[1]}); the EMAGE face metrics use the SMPL-X 2020 "
         "neutral model, SMPLX_NEUTRAL_2020.npz, with 300 shape and 100 expression components"
     )
@@ -95,7 +96,7 @@ class SmplxFaceVertices:
         chunk: int = 256,
     ) -> None:
         smplx = _import_smplx()
-        model_file = _model_file(Path(model_path), gender)
+        model_file = smplx_model_file(Path(model_path), gender)
         model = smplx.create(
             str(model_file), model_type="smplx", gender=gender, use_face_contour=False,
             num_betas=num_betas, num_expression_coeffs=_NUM_EXPRESSIONS, ext="npz",

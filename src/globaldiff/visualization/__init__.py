@@ -4,6 +4,7 @@ the fingertip-trajectory figure of the paper. Used by ``globaldiff-generate``,
 """
 
 from .render import (
+    PerspectiveRenderer,
     SkeletonRenderer,
     load_motion_positions,
     motion_positions,
@@ -16,6 +17,7 @@ from .trajectory import RIGHT_MIDDLE_FINGERTIP, mean_acceleration, plot_fingerti
 
 __all__ = [
     "RIGHT_MIDDLE_FINGERTIP",
+    "PerspectiveRenderer",
     "SkeletonRenderer",
     "load_motion_positions",
     "mean_acceleration",

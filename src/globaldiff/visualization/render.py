@@ -1,5 +1,10 @@
 """Skeleton videos of SMPL-X motion: any BEAT2 npz, or several side by side (ground truth | generated).
 
+Two views: :class:`PerspectiveRenderer` (the default, 1280x720): each motion seen by a perspective
+camera from the front-left and one from its left side, bones thicker and brighter the nearer they
+are and drawn far to near, over a floor grid with the root's shadow, so depth motion (most of a
+pointing or beat gesture) shows; and :class:`SkeletonRenderer`, the flat front view.
+
 Joint positions come from :mod:`globaldiff.kinematics` (the one home of the body maths); drawing is
 matplotlib (Agg, one figure reused for every frame, only the line data changes); encoding is
 imageio-ffmpeg (H.264 in MP4, the speech muxed in as AAC), and GIFs go through imageio's pillow
@@ -12,6 +17,7 @@ plugin. Every output is written to a temporary file and renamed, so a video is w
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +28,8 @@ from ..representation import MotionRepresentation
 from ..utils.io import atomic_output
 
 __all__ = [
+    "VIEWS",
+    "PerspectiveRenderer",
     "SkeletonRenderer",
     "load_motion_positions",
     "motion_positions",
@@ -31,6 +39,7 @@ __all__ = [
     "write_video",
 ]
 
+VIEWS = ("3d", "front")
 # Bone colours by the part of the body the child joint belongs to.
 _COLOURS = {"body": "#3b5b92", "left_hand": "#d1495b", "right_hand": "#2e933c", "face": "#edae49"}
 
@@ -107,15 +116,7 @@ class SkeletonRenderer:
         from matplotlib.collections import LineCollection
         from matplotlib.figure import Figure
 
-        if not motions:
-            raise ValueError("nothing to render: give at least one motion")
-        self.titles = list(motions)
-        self.motions = [np.asarray(m, dtype=np.float32) for m in motions.values()]
-        for title, motion in zip(self.titles, self.motions, strict=True):
-            if motion.ndim != 3 or motion.shape[1:] != (len(SMPLX_PARENTS), 3):
-                raise ValueError(f"{title!r}: positions must be (T, 55, 3), got {motion.shape}")
-            if not np.isfinite(motion).all():
-                raise ValueError(f"{title!r}: positions contain NaN or infinite values")
+        self.titles, self.motions = _checked_motions(motions)
         self.num_frames = min(len(m) for m in self.motions)
         self.fps = fps
         width = -(-panel_size * len(self.motions) // 16) * 16
@@ -175,6 +176,194 @@ class SkeletonRenderer:
         """``(width, height)`` in pixels."""
         width, height = self.figure.canvas.get_width_height()
         return int(width), int(height)
+
+
+_FOOT_JOINTS = [7, 8, 10, 11]
+
+
+@dataclass(frozen=True)
+class _Camera:
+    """A pinhole camera looking at ``target`` from ``azimuth`` degrees about ``y`` (0: from the
+    front, ``+z``, where SMPL-X bodies face; 90: from their left, ``+x``) and ``elevation``."""
+
+    target: np.ndarray
+    distance: float
+    azimuth: float
+    elevation: float
+    fov: float = 40.0
+
+    def __post_init__(self) -> None:
+        a, e = np.radians(self.azimuth), np.radians(self.elevation)
+        direction = np.array([np.sin(a) * np.cos(e), np.sin(e), np.cos(a) * np.cos(e)])
+        position = self.target + self.distance * direction
+        forward = -direction
+        right = np.cross(forward, [0.0, 1.0, 0.0])
+        right /= np.linalg.norm(right)
+        object.__setattr__(self, "position", position)
+        object.__setattr__(self, "axes", np.stack((right, np.cross(right, forward), forward)))
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points ``(..., 3)`` -> screen ``(..., 2)`` (the vertical field of view spans
+        [-1, 1]) and depth ``(...)`` along the view."""
+        local = (points - self.position) @ self.axes.T
+        depth = np.maximum(local[..., 2], 1e-3)
+        return local[..., :2] / depth[..., None] / np.tan(np.radians(self.fov) / 2), depth
+
+
+class PerspectiveRenderer:
+    """Draw position sequences ``(T, 55, 3)`` side by side, each from two perspective cameras
+    (front-left and left side) over a floor grid with the root's shadow: ``(H, W, 3)`` uint8
+    frames of ``size`` pixels (default 1280x720, rounded up to multiples of 16 for H.264).
+
+    All panels share one camera distance, so the bodies have the same scale; each camera looks at
+    its motion's mean root and stays fixed over the clip, so translation shows. Nearer bones are
+    drawn thicker and more saturated, and after the farther ones.
+    """
+
+    # (name, azimuth, elevation, share of the motion's width): the side view needs less width.
+    CAMERAS = (("front-left", 35.0, 12.0, 3), ("side", 90.0, 6.0, 2))
+
+    def __init__(
+        self, motions: Mapping[str, np.ndarray], fps: float = 30.0,
+        size: tuple[int, int] = (1280, 720), dpi: int = 96,
+    ) -> None:  # fmt: skip
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.collections import LineCollection
+        from matplotlib.colors import to_rgb
+        from matplotlib.figure import Figure
+        from matplotlib.patches import Polygon
+
+        self.titles, self.motions = _checked_motions(motions)
+        self.num_frames = min(len(m) for m in self.motions)
+        self.fps = fps
+        width, height = (-(-int(v) // 16) * 16 for v in size)
+        panels = len(self.motions) * len(self.CAMERAS)
+        self.figure = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor="white")
+        FigureCanvasAgg(self.figure)
+        self.figure.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.94, wspace=0.0)
+        shares = [share for *_, share in self.CAMERAS]
+        panel_widths = [width / len(self.motions) * share / sum(shares) for share in shares]
+        aspects = [w / (height * 0.94) for w in panel_widths]
+        grid = self.figure.add_gridspec(1, panels, width_ratios=shares * len(self.motions))
+        fov = 40.0
+        self._bones = np.array([(SMPLX_PARENTS[c], c) for c in range(1, len(SMPLX_PARENTS))])
+        self._colours = np.array([to_rgb(c) for c in _bone_colours()])
+        views = []
+        for motion in self.motions:
+            root = motion[:, 0]
+            floor = float(motion[:, _FOOT_JOINTS, 1].min())
+            top = float(motion[..., 1].max())
+            target = np.array([root[:, 0].mean(), 0.5 * (floor + top), root[:, 2].mean()])
+            views.append((motion, floor, target))
+        # One distance for every panel (one scale), the nearest at which every camera sees its
+        # whole clip with a margin.
+        distance = 0.0
+        for motion, _, target in views:
+            for (_, azimuth, elevation, _), aspect in zip(self.CAMERAS, aspects, strict=True):
+                axes = _Camera(target, 1.0, azimuth, elevation, fov).axes
+                local = (motion.reshape(-1, 3) - target) @ axes.T
+                half = max(np.abs(local[:, 0]).max() / aspect, np.abs(local[:, 1]).max())
+                depth = np.abs(local[:, 2]).max()
+                distance = max(distance, 1.15 * half / np.tan(np.radians(fov) / 2) + depth)
+        self._panels = []
+        for title, (motion, floor, target) in zip(self.titles, views, strict=True):
+            extent = float(np.ptp(motion[..., [0, 2]].reshape(-1, 2), axis=0).max()) + 1.0
+            for (view, azimuth, elevation, _), aspect in zip(self.CAMERAS, aspects, strict=True):
+                axes = self.figure.add_subplot(grid[0, len(self._panels)])
+                axes.set_xlim(-aspect, aspect)
+                axes.set_ylim(-1.0, 1.0)
+                axes.set_axis_off()
+                axes.set_title(f"{title} · {view}", fontsize=11)
+                camera = _Camera(target, distance, azimuth, elevation, fov)
+                self._draw_floor(axes, camera, target, floor, extent)
+                shadow = Polygon(np.zeros((24, 2)), closed=True, facecolor="0.35", alpha=0.35,
+                                 edgecolor="none", animated=True)  # fmt: skip
+                axes.add_patch(shadow)
+                lines = LineCollection([], capstyle="round", animated=True)
+                axes.add_collection(lines)
+                self._panels.append((motion, camera, floor, shadow, lines, distance))
+        self._clock = self.figure.text(0.005, 0.005, "", fontsize=9, color="0.4", animated=True)
+        self.figure.canvas.draw()
+        self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
+
+    @staticmethod
+    def _draw_floor(axes, camera: _Camera, target: np.ndarray, floor: float, extent: float) -> None:
+        """A 0.5 m grid on the floor around the target, the lines in front of the camera only."""
+        from matplotlib.collections import LineCollection
+
+        half = 0.5 * np.ceil(extent + 1.0)
+        ticks = np.arange(-half, half + 1e-6, 0.5)
+        samples = np.linspace(-half, half, 41)
+        segments = []
+        for tick in ticks:
+            for along_x in (True, False):
+                xs = target[0] + (samples if along_x else np.full_like(samples, tick))
+                zs = target[2] + (np.full_like(samples, tick) if along_x else samples)
+                points = np.stack((xs, np.full_like(xs, floor), zs), axis=-1)
+                screen, depth = camera.project(points)
+                keep = depth > 0.2
+                if keep.sum() > 1:
+                    segments.append(screen[keep])
+        axes.add_collection(LineCollection(segments, colors="0.82", linewidths=0.8, zorder=0))
+
+    def frame(self, index: int) -> np.ndarray:
+        """The picture of frame ``index``: ``(H, W, 3)`` uint8."""
+        circle = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+        for motion, camera, floor, shadow, lines, distance in self._panels:
+            joints = motion[index]
+            ring = np.stack(
+                (
+                    joints[0, 0] + 0.22 * np.cos(circle),
+                    np.full(24, floor),
+                    joints[0, 2] + 0.22 * np.sin(circle),
+                ),
+                axis=-1,
+            )
+            shadow.set_xy(camera.project(ring)[0])
+            screen, depth = camera.project(joints)
+            bone_depth = 0.5 * (depth[self._bones[:, 0]] + depth[self._bones[:, 1]])
+            order = np.argsort(-bone_depth)  # far to near
+            # -1 half a metre behind the target, +1 half a metre in front of it
+            nearness = np.clip((distance - bone_depth[order]) / 0.5, -1.0, 1.0)
+            fade = 0.55 * np.clip(-nearness, 0.0, 1.0)[:, None]  # far bones fade towards white
+            lines.set_segments(
+                np.stack((screen[self._bones[order, 0]], screen[self._bones[order, 1]]), axis=1)
+            )
+            lines.set_colors(self._colours[order] * (1 - fade) + fade)
+            lines.set_linewidths(3.0 * (1.0 + 0.6 * nearness))
+        self._clock.set_text(f"{index / self.fps:6.2f} s")
+        canvas = self.figure.canvas
+        canvas.restore_region(self._background)
+        for _, _, _, shadow, lines, _ in self._panels:
+            lines.axes.draw_artist(shadow)
+            lines.axes.draw_artist(lines)
+        self.figure.draw_artist(self._clock)
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    def frames(self, progress: bool = False, desc: str = "rendering") -> Iterator[np.ndarray]:
+        from tqdm.auto import tqdm
+
+        for index in tqdm(range(self.num_frames), desc=desc, unit="frame", disable=not progress):
+            yield self.frame(index)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)`` in pixels."""
+        width, height = self.figure.canvas.get_width_height()
+        return int(width), int(height)
+
+
+def _checked_motions(motions: Mapping[str, np.ndarray]) -> tuple[list[str], list[np.ndarray]]:
+    if not motions:
+        raise ValueError("nothing to render: give at least one motion")
+    titles = list(motions)
+    arrays = [np.asarray(m, dtype=np.float32) for m in motions.values()]
+    for title, motion in zip(titles, arrays, strict=True):
+        if motion.ndim != 3 or motion.shape[1:] != (len(SMPLX_PARENTS), 3):
+            raise ValueError(f"{title!r}: positions must be (T, 55, 3), got {motion.shape}")
+        if not np.isfinite(motion).all():
+            raise ValueError(f"{title!r}: positions contain NaN or infinite values")
+    return titles, arrays
 
 
 def write_video(
@@ -249,13 +438,23 @@ def render_video(
     gif_path: str | Path | None = None,
     panel_size: int = 384,
     progress: bool = False,
+    view: str = "3d",
+    size: tuple[int, int] = (1280, 720),
 ) -> dict[str, Path]:
     """Render ``{title: positions (T, 55, 3)}`` side by side to an MP4 at ``path`` (with the speech
     when ``audio_path`` is given) and/or a GIF at ``gif_path`` (every 2nd frame at half size);
-    returns the written ``{"video": ..., "gif": ...}``."""
+    returns the written ``{"video": ..., "gif": ...}``. ``view``: ``"3d"``
+    (:class:`PerspectiveRenderer`, frames of ``size``) or ``"front"`` (:class:`SkeletonRenderer`,
+    square panels of ``panel_size``)."""
     if path is None and gif_path is None:
         raise ValueError("render_video needs a video path, a gif_path or both")
-    renderer = SkeletonRenderer(motions, fps=fps, panel_size=panel_size)
+    if view not in VIEWS:
+        raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
+    renderer = (
+        PerspectiveRenderer(motions, fps=fps, size=size)
+        if view == "3d"
+        else SkeletonRenderer(motions, fps=fps, panel_size=panel_size)
+    )
     gif_frames: list[np.ndarray] = []
 
     def frames() -> Iterator[np.ndarray]:
