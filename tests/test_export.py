@@ -198,34 +198,13 @@ def test_glb_joints_are_the_projects_forward_kinematics_and_carry_the_expression
 def test_the_khronos_validator_finds_no_error_in_a_glb(tmp_path):
     """The reference glTF validator (npm ``gltf-validator``, which .ci/run installs into
     .ci/node): 0 errors, 0 warnings."""
-    import json
-    import os
-    import shutil
-    import subprocess
-    from pathlib import Path
-
     from globaldiff.export import write_glb
 
-    modules = Path(os.environ.get("GLTF_VALIDATOR_DIR", Path(__file__).parents[1] / ".ci" / "node"))
-    if shutil.which("node") is None or not (modules / "node_modules" / "gltf-validator").is_dir():
-        pytest.skip(
-            f"no node or no gltf-validator in {modules} (npm install --prefix {modules} gltf-validator)"
-        )
     poses, trans, rest = _motion()
     path = write_glb(tmp_path / "motion.glb", prepare_motion(
         poses, trans, rest, 30.0, ExportSettings(), np.zeros((12, 100), np.float32)
     ))  # fmt: skip
-    script = (
-        "const v = require('gltf-validator'); const fs = require('fs');"
-        "v.validateBytes(new Uint8Array(fs.readFileSync(process.argv[1])))"
-        ".then(r => console.log(JSON.stringify(r.issues)));"
-    )
-    done = subprocess.run(
-        ["node", "-e", script, str(path)], cwd=modules, capture_output=True, text=True, timeout=120,
-        env={**os.environ, "NODE_PATH": str(modules / "node_modules")},
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    issues = json.loads(done.stdout)
+    issues = _validate_glb(path)
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
 
 

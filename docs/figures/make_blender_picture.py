@@ -36,15 +36,27 @@ for bone in armature.pose.bones:
     along = head - start
     if along.length < 1e-4:
         continue
-    radius = 0.012 if ("index" in bone.name or "middle" in bone.name or "ring" in bone.name
-                       or "pinky" in bone.name or "thumb" in bone.name) else 0.03
-    bpy.ops.mesh.primitive_cylinder_add(radius=radius, depth=along.length, vertices=16,
-                                        location=(start + head) / 2)
+    radius = (
+        0.012
+        if (
+            "index" in bone.name
+            or "middle" in bone.name
+            or "ring" in bone.name
+            or "pinky" in bone.name
+            or "thumb" in bone.name
+        )
+        else 0.03
+    )
+    bpy.ops.mesh.primitive_cylinder_add(
+        radius=radius, depth=along.length, vertices=16, location=(start + head) / 2
+    )
     cylinder = bpy.context.object
     cylinder.rotation_mode = "QUATERNION"
     cylinder.rotation_quaternion = Vector((0, 0, 1)).rotation_difference(along)
     cylinder.data.materials.append(body)
-    bpy.ops.mesh.primitive_uv_sphere_add(radius=radius * 1.15, location=head, segments=16, ring_count=8)
+    bpy.ops.mesh.primitive_uv_sphere_add(
+        radius=radius * 1.15, location=head, segments=16, ring_count=8
+    )
     bpy.context.object.data.materials.append(body)
 
 floor_z = min(h.z for h in heads)

@@ -97,7 +97,28 @@ def load_motion_positions(
     return motion_positions(motion.poses, motion.trans, rest)
 
 
-class SkeletonRenderer:
+class _Frames:
+    """What every renderer gives: ``frame(index)``, all frames (with a progress bar) and the size."""
+
+    num_frames: int
+
+    def frame(self, index: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def frames(self, progress: bool = False, desc: str = "rendering") -> Iterator[np.ndarray]:
+        from tqdm.auto import tqdm
+
+        for index in tqdm(range(self.num_frames), desc=desc, unit="frame", disable=not progress):
+            yield self.frame(index)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)`` in pixels."""
+        width, height = self.figure.canvas.get_width_height()
+        return int(width), int(height)
+
+
+class SkeletonRenderer(_Frames):
     """Draw one or more position sequences ``(T, 55, 3)`` side by side, front view (x right, y up).
 
     Each panel keeps fixed axis limits over the whole clip (so translation shows) and the same
@@ -165,18 +186,6 @@ class SkeletonRenderer:
         self.figure.draw_artist(self._clock)
         return np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
 
-    def frames(self, progress: bool = False, desc: str = "rendering") -> Iterator[np.ndarray]:
-        from tqdm.auto import tqdm
-
-        for index in tqdm(range(self.num_frames), desc=desc, unit="frame", disable=not progress):
-            yield self.frame(index)
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """``(width, height)`` in pixels."""
-        width, height = self.figure.canvas.get_width_height()
-        return int(width), int(height)
-
 
 _FOOT_JOINTS = [7, 8, 10, 11]
 
@@ -210,7 +219,7 @@ class _Camera:
         return local[..., :2] / depth[..., None] / np.tan(np.radians(self.fov) / 2), depth
 
 
-class PerspectiveRenderer:
+class PerspectiveRenderer(_Frames):
     """Draw position sequences ``(T, 55, 3)`` side by side, each from two perspective cameras
     (front-left and left side) over a floor grid with the root's shadow: ``(H, W, 3)`` uint8
     frames of ``size`` pixels (default 1280x720, rounded up to multiples of 16 for H.264).
@@ -339,18 +348,6 @@ class PerspectiveRenderer:
             lines.axes.draw_artist(lines)
         self.figure.draw_artist(self._clock)
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
-
-    def frames(self, progress: bool = False, desc: str = "rendering") -> Iterator[np.ndarray]:
-        from tqdm.auto import tqdm
-
-        for index in tqdm(range(self.num_frames), desc=desc, unit="frame", disable=not progress):
-            yield self.frame(index)
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """``(width, height)`` in pixels."""
-        width, height = self.figure.canvas.get_width_height()
-        return int(width), int(height)
 
 
 def _checked_motions(motions: Mapping[str, np.ndarray]) -> tuple[list[str], list[np.ndarray]]:
