@@ -264,16 +264,27 @@ class PerspectiveRenderer(_Frames):
             top = float(motion[..., 1].max())
             target = np.array([root[:, 0].mean(), 0.5 * (floor + top), root[:, 2].mean()])
             views.append((motion, floor, target))
-        # One distance for every panel (one scale), the nearest at which every camera sees its
-        # whole clip with a margin.
-        distance = 0.0
-        for motion, _, target in views:
-            for (_, azimuth, elevation, _), aspect in zip(self.CAMERAS, aspects, strict=True):
-                axes = _Camera(target, 1.0, azimuth, elevation, fov).axes
-                local = (motion.reshape(-1, 3) - target) @ axes.T
-                half = max(np.abs(local[:, 0]).max() / aspect, np.abs(local[:, 1]).max())
-                depth = np.abs(local[:, 2]).max()
-                distance = max(distance, 1.15 * half / np.tan(np.radians(fov) / 2) + depth)
+
+        # One distance for every panel (one scale): the nearest at which every camera sees its
+        # whole clip within 92% of its panel (bisection on the projected extent).
+        def fits(distance: float) -> bool:
+            for motion, _, target in views:
+                points = motion[:: max(1, len(motion) // 200)].reshape(-1, 3)
+                for (_, azimuth, elevation, _), aspect in zip(self.CAMERAS, aspects, strict=True):
+                    screen, depth = _Camera(target, distance, azimuth, elevation, fov).project(
+                        points
+                    )
+                    if depth.min() < 0.3 or np.abs(screen[:, 0]).max() > 0.92 * aspect:
+                        return False
+                    if np.abs(screen[:, 1]).max() > 0.92:
+                        return False
+            return True
+
+        near, far = 0.5, 50.0
+        for _ in range(30):
+            middle = 0.5 * (near + far)
+            near, far = (near, middle) if fits(middle) else (middle, far)
+        distance = far
         self._panels = []
         for title, (motion, floor, target) in zip(self.titles, views, strict=True):
             extent = float(np.ptp(motion[..., [0, 2]].reshape(-1, 2), axis=0).max()) + 1.0
