@@ -325,3 +325,60 @@ def test_with_an_smplx_model_the_glb_holds_the_skinned_body_and_its_expression_t
         main(["x", "--out", "y", "--smplx"])
     assert main([str(tmp_path / "in"), "--out", str(tmp_path / "o2"), "--smplx-model",
                  str(tmp_path / "nowhere")]) == 2  # fmt: skip
+
+
+def test_posed_vertices_move_rigidly_with_the_joint_that_holds_them(tmp_path):
+    """Linear blend skinning of the SMPL-X body: at the rest pose the shaped template; a vertex
+    that one joint holds alone keeps its offset from that joint, rotated by its global rotation."""
+    from globaldiff.export import SmplxMesh, posed_vertices
+    from globaldiff.kinematics import axis_angle_to_matrix
+
+    from .metrics.test_face_vertices import write_standin_smplx
+
+    write_standin_smplx(tmp_path / "smplx" / "SMPLX_NEUTRAL_2020.npz")
+    mesh = SmplxMesh.from_model(tmp_path, np.full(300, 0.5))
+    poses, trans, _ = _motion(frames=3)
+    rest = posed_vertices(mesh, np.zeros((1, 165)), np.zeros((1, 3)))
+    np.testing.assert_allclose(rest[0], mesh.vertices, atol=1e-5)
+    posed = posed_vertices(mesh, poses, trans)
+    skeleton = Skeleton.smplx(torch.from_numpy(mesh.joints))
+    rotations = axis_angle_to_matrix(torch.from_numpy(poses).double().reshape(3, 55, 3))
+    global_rotations, joints = (x.numpy() for x in skeleton.forward_kinematics(
+        rotations, torch.from_numpy(trans).double()
+    ))  # fmt: skip
+    held = np.flatnonzero(mesh.weights.max(axis=1) == 1.0)[::97]
+    owner = mesh.weights[held].argmax(axis=1)
+    expected = joints[:, owner] + np.einsum(
+        "tvab,vb->tva", global_rotations[:, owner], mesh.vertices[held] - mesh.joints[owner]
+    )
+    np.testing.assert_allclose(posed[:, held], expected, atol=1e-4)
+
+
+def test_the_3d_view_draws_a_shaded_mesh_where_one_is_given(tmp_path):
+    from globaldiff.cli.render import main
+    from globaldiff.data.beat2 import save_beat2_motion
+    from globaldiff.export import SmplxMesh, posed_vertices
+    from globaldiff.visualization import PerspectiveRenderer, motion_positions
+
+    from .metrics.test_face_vertices import write_standin_smplx
+
+    write_standin_smplx(tmp_path / "models" / "smplx" / "SMPLX_NEUTRAL_2020.npz")
+    mesh = SmplxMesh.from_model(tmp_path / "models")
+    poses, trans, _ = _motion(frames=2)
+    positions = motion_positions(poses, trans, mesh.joints.astype(np.float32))
+    vertices = posed_vertices(mesh, poses, trans)
+    renderer = PerspectiveRenderer(
+        {"bones": positions, "mesh": positions}, meshes={"mesh": (vertices, mesh.faces)}
+    )
+    frame = renderer.frame(0).astype(int)
+    # the mesh panels (right half) hold far more coloured, shaded pixels than the bones' panels
+    coloured = (frame.max(-1) - frame.min(-1)) > 30
+    assert coloured[:, 640:].sum() > 2 * coloured[:, :640].sum() > 0
+    shades = np.unique(frame[:, 640:][coloured[:, 640:]].sum(-1) // 16)
+    assert len(shades) > 10  # shaded by the light, not one flat colour
+    with pytest.raises(ValueError, match="meshes for \\['other'\\]"):
+        PerspectiveRenderer({"a": positions}, meshes={"other": (vertices, mesh.faces)})
+    save_beat2_motion(tmp_path / "m.npz", poses, trans)
+    assert main([str(tmp_path / "m.npz"), "--out", str(tmp_path / "m.mp4"), "--smplx-model",
+                 str(tmp_path / "models"), "--size", "640x360"]) == 0  # fmt: skip
+    assert (tmp_path / "m.mp4").stat().st_size > 1000

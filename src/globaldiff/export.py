@@ -45,6 +45,7 @@ __all__ = [
     "SmplxMesh",
     "bvh_text",
     "glb_bytes",
+    "posed_vertices",
     "prepare_motion",
     "write_bvh",
     "write_glb",
@@ -134,6 +135,34 @@ class SmplxMesh:
             weights=model["weights"].astype(np.float64), joints=regressor @ vertices,
             expression_dirs=shapedirs[..., shape_dim : shape_dim + 100],
         )  # fmt: skip
+
+
+def posed_vertices(
+    mesh: SmplxMesh, poses: np.ndarray, trans: np.ndarray, expressions: np.ndarray | None = None
+) -> np.ndarray:
+    """Linear blend skinning of ``mesh`` by BEAT2 ``poses (T, 165)`` and ``trans (T, 3)`` (and
+    ``expressions (T, E)`` through its expression directions): vertices ``(T, V, 3)`` float32, as
+    the .glb's skinned mesh moves (SMPL-X without its pose correctives)."""
+    rotations = axis_angle_to_matrix(
+        torch.from_numpy(np.asarray(poses, dtype=np.float64).reshape(len(poses), -1, 3))
+    )
+    skeleton = Skeleton.smplx(torch.from_numpy(mesh.joints))
+    global_rotations, positions = skeleton.forward_kinematics(
+        rotations, torch.from_numpy(np.asarray(trans, dtype=np.float64))
+    )
+    g, q = global_rotations.numpy(), positions.numpy()
+    # v' = sum_j w_j (G_j (v - J_j) + q_j): blended rotations and offsets per vertex
+    offsets = q - np.einsum("tjab,jb->tja", g, mesh.joints)
+    rest = mesh.vertices
+    out = np.empty((len(g), len(rest), 3), np.float32)
+    for t in range(len(g)):
+        vertices = rest
+        if expressions is not None:
+            count = mesh.expression_dirs.shape[2]
+            vertices = rest + mesh.expression_dirs @ np.asarray(expressions[t][:count], np.float64)
+        blended = (mesh.weights @ g[t].reshape(-1, 9)).reshape(-1, 3, 3)
+        out[t] = np.einsum("vab,vb->va", blended, vertices) + mesh.weights @ offsets[t]
+    return out
 
 
 def prepare_motion(

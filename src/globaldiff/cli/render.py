@@ -11,6 +11,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from ..utils.console import quiet_third_party
 
 __all__ = ["load_labelled_motions", "main"]
@@ -42,6 +44,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--start", type=int, default=0, help="first frame (default 0)")
     parser.add_argument("--frames", type=int, help="number of frames (default: all)")
+    parser.add_argument(
+        "--smplx-model", type=Path,
+        help="a local SMPL-X model (file or folder): draw each body as a shaded mesh (3d view)",
+    )  # fmt: skip
     parser.add_argument(
         "--view", choices=("3d", "front"), default="3d",
         help="3d: perspective cameras from the front-left and the side over a floor (default); "
@@ -78,6 +84,27 @@ def load_labelled_motions(
     }
 
 
+def load_labelled_bodies(paths: list[Path], labels: list[str] | None, model: Path, frames: slice):
+    """``({label: joint positions (T, 55, 3)}, {label: (vertices (T, V, 3), faces)})`` of the npz
+    ``paths`` on the SMPL-X body of each file's betas (the model's joints, its skinned mesh)."""
+    from ..data.beat2 import load_beat2_motion
+    from ..export import SmplxMesh, posed_vertices
+    from ..visualization import motion_positions
+
+    labels = labels or [p.stem for p in paths]
+    if len(labels) != len(paths):
+        raise ValueError(f"{len(labels)} labels for {len(paths)} motion files")
+    positions, meshes = {}, {}
+    for label, path in zip(labels, paths, strict=True):
+        motion = load_beat2_motion(path, expected_fps=None)
+        mesh = SmplxMesh.from_model(model, motion.betas)
+        poses = motion.poses.reshape(motion.num_frames, -1)[frames]
+        trans, expressions = motion.trans[frames], motion.expressions[frames]
+        positions[label] = motion_positions(poses, trans, mesh.joints.astype(np.float32))
+        meshes[label] = (posed_vertices(mesh, poses, trans, expressions), mesh.faces)
+    return positions, meshes
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     quiet_third_party()
@@ -90,9 +117,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from ..visualization import render_video, write_speech_segment
 
-        motions = load_labelled_motions(args.motions, args.labels, args.rest_joints, args.speaker)
         stop = None if args.frames is None else args.start + args.frames
-        motions = {k: v[args.start : stop] for k, v in motions.items()}
+        meshes = None
+        if args.smplx_model is not None:
+            motions, meshes = load_labelled_bodies(
+                args.motions, args.labels, args.smplx_model, slice(args.start, stop)
+            )
+        else:
+            motions = load_labelled_motions(
+                args.motions, args.labels, args.rest_joints, args.speaker
+            )
+            motions = {k: v[args.start : stop] for k, v in motions.items()}
         if min(len(v) for v in motions.values()) == 0:
             raise ValueError(f"no frames to render from frame {args.start}")
         with tempfile.TemporaryDirectory() as scratch:
@@ -103,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
             written = render_video(
                 args.out, motions, audio_path=audio, gif_path=args.gif,
                 panel_size=args.panel_size, progress=True, view=args.view, size=args.size,
+                meshes=meshes,
             )  # fmt: skip
     except (FileNotFoundError, KeyError, ValueError) as error:
         console.print(f"[red]error:[/red] {error}", highlight=False)

@@ -227,6 +227,11 @@ class PerspectiveRenderer(_Frames):
     All panels share one camera distance, so the bodies have the same scale; each camera looks at
     its motion's mean root and stays fixed over the clip, so translation shows. Nearer bones are
     drawn thicker and more saturated, and after the farther ones.
+
+    ``meshes``: ``{title: (vertices (T, V, 3), faces (F, 3))}`` for the motions to draw as a
+    shaded surface instead of bones (a skinned SMPL-X body: ``globaldiff.export.posed_vertices``):
+    back faces culled, the others flat-shaded by a light from the camera's upper left and painted
+    far to near (a painter's algorithm, on the CPU, no OpenGL).
     """
 
     # (name, azimuth, elevation, share of the motion's width): the side view needs less width.
@@ -235,14 +240,19 @@ class PerspectiveRenderer(_Frames):
     def __init__(
         self, motions: Mapping[str, np.ndarray], fps: float = 30.0,
         size: tuple[int, int] = (1280, 720), dpi: int = 96,
+        meshes: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
     ) -> None:  # fmt: skip
         from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.collections import LineCollection
+        from matplotlib.collections import LineCollection, PolyCollection
         from matplotlib.colors import to_rgb
         from matplotlib.figure import Figure
         from matplotlib.patches import Polygon
 
         self.titles, self.motions = _checked_motions(motions)
+        meshes = dict(meshes or {})
+        unknown = sorted(set(meshes) - set(self.titles))
+        if unknown:
+            raise ValueError(f"meshes for {unknown}, which are not among the motions {self.titles}")
         self.num_frames = min(len(m) for m in self.motions)
         self.fps = fps
         width, height = (-(-int(v) // 16) * 16 for v in size)
@@ -299,12 +309,32 @@ class PerspectiveRenderer(_Frames):
                 shadow = Polygon(np.zeros((24, 2)), closed=True, facecolor="0.35", alpha=0.35,
                                  edgecolor="none", animated=True)  # fmt: skip
                 axes.add_patch(shadow)
-                lines = LineCollection([], capstyle="round", animated=True)
+                if title in meshes:
+                    lines = PolyCollection([], edgecolors="none", animated=True)
+                    lines.mesh = meshes[title]  # (vertices (T, V, 3), faces (F, 3))
+                else:
+                    lines = LineCollection([], capstyle="round", animated=True)
                 axes.add_collection(lines)
                 self._panels.append((motion, camera, floor, shadow, lines, distance))
         self._clock = self.figure.text(0.005, 0.005, "", fontsize=9, color="0.4", animated=True)
         self.figure.canvas.draw()
         self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
+
+    @staticmethod
+    def _draw_surface(polys, camera: _Camera, vertices, faces, index: int) -> None:
+        triangles = np.asarray(vertices[index], dtype=np.float64)[faces]  # (F, 3, 3)
+        normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True) + 1e-12
+        centres = triangles.mean(axis=1)
+        facing = np.einsum("fa,fa->f", normals, camera.position - centres) > 0
+        triangles, normals, centres = triangles[facing], normals[facing], centres[facing]
+        screen, depth = camera.project(triangles)
+        order = np.argsort(-depth.mean(axis=1))  # far to near
+        light = camera.axes[0] * -0.4 + camera.axes[1] * 0.6 - camera.axes[2]
+        light /= np.linalg.norm(light)
+        shade = 0.35 + 0.65 * np.clip(normals[order] @ light, 0.0, 1.0)
+        polys.set_verts(screen[order])
+        polys.set_facecolor(shade[:, None] * np.array([0.62, 0.70, 0.86]))
 
     @staticmethod
     def _draw_floor(axes, camera: _Camera, target: np.ndarray, floor: float, extent: float) -> None:
@@ -340,6 +370,9 @@ class PerspectiveRenderer(_Frames):
                 axis=-1,
             )
             shadow.set_xy(camera.project(ring)[0])
+            if hasattr(lines, "mesh"):
+                self._draw_surface(lines, camera, *lines.mesh, index)
+                continue
             screen, depth = camera.project(joints)
             bone_depth = 0.5 * (depth[self._bones[:, 0]] + depth[self._bones[:, 1]])
             order = np.argsort(-bone_depth)  # far to near
@@ -448,18 +481,20 @@ def render_video(
     progress: bool = False,
     view: str = "3d",
     size: tuple[int, int] = (1280, 720),
+    meshes: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> dict[str, Path]:
     """Render ``{title: positions (T, 55, 3)}`` side by side to an MP4 at ``path`` (with the speech
     when ``audio_path`` is given) and/or a GIF at ``gif_path`` (every 2nd frame at half size);
     returns the written ``{"video": ..., "gif": ...}``. ``view``: ``"3d"``
     (:class:`PerspectiveRenderer`, frames of ``size``) or ``"front"`` (:class:`SkeletonRenderer`,
-    square panels of ``panel_size``)."""
+    square panels of ``panel_size``); ``meshes``: the motions to draw as shaded bodies (3d only,
+    see :class:`PerspectiveRenderer`)."""
     if path is None and gif_path is None:
         raise ValueError("render_video needs a video path, a gif_path or both")
     if view not in VIEWS:
         raise ValueError(f"view must be one of {VIEWS}, got {view!r}")
     renderer = (
-        PerspectiveRenderer(motions, fps=fps, size=size)
+        PerspectiveRenderer(motions, fps=fps, size=size, meshes=meshes)
         if view == "3d"
         else SkeletonRenderer(motions, fps=fps, panel_size=panel_size)
     )
