@@ -11,7 +11,6 @@ it directly; :func:`build_module` instantiates the LightningModule of ``cfg.task
 from __future__ import annotations
 
 import contextlib
-import errno
 import logging
 import os
 import signal
@@ -101,16 +100,18 @@ def _run_folder(run_dir: Path) -> Iterator[None]:
     second job started in it meanwhile is refused at once, before it writes anything, and a folder
     that cannot be written to fails here, before any training."""
     from .distributed import rank_zero
-    from .faults import RunFolderBusy, WriteFailed
+    from .faults import WRITE_ERRNOS, RunFolderBusy, WriteFailed
     from .utils.io import file_lock
 
     if not rank_zero():
         yield
         return
     lock = run_dir / RUN_LOCK_FILE
+    held = contextlib.ExitStack()
+    # Only taking the lock is translated here: what the training itself raises (a checkpoint's
+    # WriteFailed among others) passes through as it is.
     try:
-        with file_lock(lock, wait=False):
-            yield
+        held.enter_context(file_lock(lock, wait=False))
     except BlockingIOError as error:
         holder = getattr(error, "holder", {}) or {}
         who = ", ".join(f"{k} {holder[k]}" for k in ("pid", "host", "since") if k in holder)
@@ -118,12 +119,12 @@ def _run_folder(run_dir: Path) -> Iterator[None]:
             f"{run_dir} is in use by another job ({who or 'its lock is held'}): wait for it to "
             "end, or give this run another folder (hydra.run.dir=...)"
         ) from None
-    except PermissionError as error:
-        raise WriteFailed("the run folder", error.filename or lock, error) from None
     except OSError as error:
-        if error.errno not in (errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EACCES):
+        if error.errno not in WRITE_ERRNOS:
             raise
         raise WriteFailed("the run folder", error.filename or lock, error) from None
+    with held:
+        yield
 
 
 RUN_LOCK_FILE = ".lock"  # held (flock) by the job training in a run folder
