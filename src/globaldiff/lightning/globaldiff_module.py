@@ -104,12 +104,6 @@ def reads_raw_features(face: nn.Module | None) -> bool:
     return isinstance(face, OfficialFaceModel)
 
 
-def _is_official_checkpoint(path: str | Path) -> bool:
-    from ..models.official import read_official_checkpoint
-
-    return read_official_checkpoint(path) is not None
-
-
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise ValueError(f"{name} must be one of {choices}, got {value!r}")
@@ -298,7 +292,10 @@ class GlobalDiffModule(L.LightningModule):
 
     @classmethod
     def from_official_checkpoint(
-        cls, path: str | Path, official: dict[str, Any] | None = None
+        cls,
+        path: str | Path,
+        official: dict[str, Any] | None = None,
+        state: dict[str, torch.Tensor] | None = None,
     ) -> GlobalDiffModule:
         """A checkpoint of the official training script (``epoch_<N>``: the state dict of
         ``DiffusionDITNetPartsFixedExpressions2PostNorm``) ready to sample as that script's test
@@ -309,6 +306,7 @@ class GlobalDiffModule(L.LightningModule):
 
         For generation from a speech file without a seed, the seed is the rest pose (identity
         global rotations at the origin); a BEAT2 seed (``seed_npz``) is closer to the official test.
+        ``state``: the file's state dict where the caller has read it already.
         """
         import os
 
@@ -322,8 +320,9 @@ class GlobalDiffModule(L.LightningModule):
         )
 
         official = dict(official or {})
-        check_checkpoint(path, "ckpt_path")
-        state = read_official_checkpoint(path)
+        if state is None:
+            check_checkpoint(path, "ckpt_path")
+            state = read_official_checkpoint(path)
         if state is None:
             raise ValueError(
                 f"{path} is not a checkpoint of the official training script (a state dict of "
@@ -393,8 +392,12 @@ class GlobalDiffModule(L.LightningModule):
         use_ema = sampling.pop("use_ema", True)
         flow = {k: sampling.pop(k) for k in FLOW_SAMPLING_KEYS if k in sampling}
         check_checkpoint(path, "ckpt_path")  # one line for a truncated or foreign file
-        if Path(path).suffix != ".ckpt" and _is_official_checkpoint(path):
-            module = cls.from_official_checkpoint(path, official)
+        from ..models.official import read_official_checkpoint
+
+        # The official script saves bare state dicts (epoch_<N>); Lightning writes .ckpt files.
+        state = None if Path(path).suffix == ".ckpt" else read_official_checkpoint(path)
+        if state is not None:
+            module = cls.from_official_checkpoint(path, official, state)
             for key in SAMPLING_KEYS:
                 if key in sampling:
                     module.hparams[key] = sampling.pop(key)

@@ -309,13 +309,13 @@ class PerspectiveRenderer(_Frames):
                 shadow = Polygon(np.zeros((24, 2)), closed=True, facecolor="0.35", alpha=0.35,
                                  edgecolor="none", animated=True)  # fmt: skip
                 axes.add_patch(shadow)
-                if title in meshes:
+                mesh = meshes.get(title)  # (vertices (T, V, 3), faces (F, 3)) or None: bones
+                if mesh is not None:
                     lines = PolyCollection([], edgecolors="none", animated=True)
-                    lines.mesh = meshes[title]  # (vertices (T, V, 3), faces (F, 3))
                 else:
                     lines = LineCollection([], capstyle="round", animated=True)
                 axes.add_collection(lines)
-                self._panels.append((motion, camera, floor, shadow, lines, distance))
+                self._panels.append((motion, camera, floor, shadow, lines, distance, mesh))
         self._clock = self.figure.text(0.005, 0.005, "", fontsize=9, color="0.4", animated=True)
         self.figure.canvas.draw()
         self._background = self.figure.canvas.copy_from_bbox(self.figure.bbox)
@@ -359,7 +359,7 @@ class PerspectiveRenderer(_Frames):
     def frame(self, index: int) -> np.ndarray:
         """The picture of frame ``index``: ``(H, W, 3)`` uint8."""
         circle = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-        for motion, camera, floor, shadow, lines, distance in self._panels:
+        for motion, camera, floor, shadow, lines, distance, mesh in self._panels:
             joints = motion[index]
             ring = np.stack(
                 (
@@ -370,8 +370,8 @@ class PerspectiveRenderer(_Frames):
                 axis=-1,
             )
             shadow.set_xy(camera.project(ring)[0])
-            if hasattr(lines, "mesh"):
-                self._draw_surface(lines, camera, *lines.mesh, index)
+            if mesh is not None:
+                self._draw_surface(lines, camera, *mesh, index)
                 continue
             screen, depth = camera.project(joints)
             bone_depth = 0.5 * (depth[self._bones[:, 0]] + depth[self._bones[:, 1]])
@@ -387,7 +387,7 @@ class PerspectiveRenderer(_Frames):
         self._clock.set_text(f"{index / self.fps:6.2f} s")
         canvas = self.figure.canvas
         canvas.restore_region(self._background)
-        for _, _, _, shadow, lines, _ in self._panels:
+        for _, _, _, shadow, lines, *_ in self._panels:
             lines.axes.draw_artist(shadow)
             lines.axes.draw_artist(lines)
         self.figure.draw_artist(self._clock)
