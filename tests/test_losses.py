@@ -182,3 +182,46 @@ def test_structure_terms_equal_their_direct_formulas_values_and_gradients(kind):
         rtol=1e-4, atol=1e-7,
     )  # fmt: skip
     assert torch.equal(angular_matrix(pred_geo.bone_directions), pred_geo.angular)
+
+
+def test_hand_written_gradients_equal_autograds_of_the_same_formulas():
+    """L_s and the position term's dynamics have their backward written out (speed); their values
+    and gradients are autograd's through the direct formulas, for predictions and targets."""
+    import torch.nn.functional as F
+
+    from globaldiff.kinematics import angular_matrix_difference
+    from globaldiff.losses import _AngularMatrixL1, _smooth_l1_with_dynamics
+
+    gen = torch.Generator().manual_seed(0)
+    directions = F.normalize(torch.randn(3, 5, 54, 3, generator=gen, dtype=torch.float64), dim=-1)
+    reference = F.normalize(torch.randn(3, 5, 54, 3, generator=gen, dtype=torch.float64), dim=-1)
+    directions.requires_grad_(True), reference.requires_grad_(True)
+    ours = _AngularMatrixL1.apply(directions, reference)
+    direct = angular_matrix_difference(directions, reference).abs().mean()
+    torch.testing.assert_close(ours, direct)
+    for got, want in zip(
+        torch.autograd.grad(ours, (directions, reference)),
+        torch.autograd.grad(direct, (directions, reference)),
+        strict=True,
+    ):
+        torch.testing.assert_close(got, want)
+
+    def smooth_l1(x, beta):
+        return F.smooth_l1_loss(x, torch.zeros_like(x), beta=beta)
+
+    for beta in (0.02, 0.0):  # 0: plain L1
+        residual = (
+            0.05 * torch.randn(4, 7, 5, 3, generator=gen, dtype=torch.float64)
+        ).requires_grad_()
+        ours = _smooth_l1_with_dynamics(residual, beta, 10.0)
+        velocity = residual.diff(dim=1)
+        direct = smooth_l1(residual, beta) + 10.0 * (
+            smooth_l1(velocity, beta) + smooth_l1(velocity.diff(dim=1), beta)
+        )
+        torch.testing.assert_close(ours, direct, rtol=0, atol=0)  # the same forward ops
+        torch.testing.assert_close(
+            torch.autograd.grad(ours, residual)[0], torch.autograd.grad(direct, residual)[0]
+        )
+    # two frames: no second difference, the plain term
+    short = torch.randn(2, 2, 5, 3, generator=gen)
+    torch.testing.assert_close(_smooth_l1_with_dynamics(short, 0.02, 10.0), smooth_l1(short, 0.02))

@@ -142,13 +142,54 @@ def _smooth_l1_with_dynamics(
     Time differences are linear, so the velocity and acceleration residuals are those of the
     position residual: the ground truth's derivatives are never formed.
     """
-    loss = _smooth_l1(residual, beta)
     if residual.shape[1] > 2 and derivative_weight:
+        return _SmoothL1WithDynamics.apply(residual, beta, derivative_weight)
+    return _smooth_l1(residual, beta)
+
+
+def _smooth_l1_gradient(residual: torch.Tensor, beta: float, scale: torch.Tensor) -> torch.Tensor:
+    """``scale`` x the derivative of smooth-L1 at ``residual``: ``clamp(r / beta, -1, 1)``."""
+    if beta > 0:
+        return residual.clamp(-beta, beta).mul_(scale / beta)
+    return torch.sign(residual).mul_(scale)
+
+
+def _add_time_difference_transpose(into: torch.Tensor, grad: torch.Tensor) -> torch.Tensor:
+    """``into + D^T grad`` for ``D``, the time difference along dim 1: ``grad (B, T-1, ...)``
+    flows back to both frames of each difference, ``-`` to the earlier, ``+`` to the later."""
+    into[:, 1:] += grad
+    into[:, :-1] -= grad
+    return into
+
+
+class _SmoothL1WithDynamics(torch.autograd.Function):
+    """:func:`_smooth_l1_with_dynamics` with its gradient written out. The forward values are
+    ``F.smooth_l1_loss``'s; autograd's backward of the two time differences builds and fills a
+    zero tensor per slice (six full-size passes for each of the joints' and the anchors' terms,
+    the anchors' being ``(B, T, 330, 3)``), which this replaces with in-place slice updates."""
+
+    @staticmethod
+    def forward(ctx, residual: torch.Tensor, beta: float, derivative_weight: float) -> torch.Tensor:
         velocity = residual.diff(dim=1)
-        loss = loss + derivative_weight * (
-            _smooth_l1(velocity, beta) + _smooth_l1(velocity.diff(dim=1), beta)
+        acceleration = velocity.diff(dim=1)
+        ctx.save_for_backward(residual, velocity, acceleration)
+        ctx.beta, ctx.derivative_weight = beta, derivative_weight
+        return _smooth_l1(residual, beta) + derivative_weight * (
+            _smooth_l1(velocity, beta) + _smooth_l1(acceleration, beta)
         )
-    return loss
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None, None]:
+        residual, velocity, acceleration = ctx.saved_tensors
+        beta, weight = ctx.beta, ctx.derivative_weight
+        grad_velocity = _smooth_l1_gradient(velocity, beta, grad * weight / velocity.numel())
+        _add_time_difference_transpose(
+            grad_velocity,
+            _smooth_l1_gradient(acceleration, beta, grad * weight / acceleration.numel()),
+        )
+        grad_residual = _smooth_l1_gradient(residual, beta, grad / residual.numel())
+        return _add_time_difference_transpose(grad_residual, grad_velocity), None, None
 
 
 class PositionLoss(nn.Module):
@@ -232,11 +273,36 @@ class GeodesicLoss(nn.Module):
         return angles[:, :frames].mean() + translation[:, :frames].mean()
 
 
+class _AngularMatrixL1(torch.autograd.Function):
+    """``mean |angular_matrix(d) - angular_matrix(r)|`` for bone directions ``(..., B, 3)``, with
+    its gradient written out: ``2 / N * sign(M) d`` (``M`` is symmetric). Autograd's own backward
+    of ``abs().mean()`` through the product takes four passes over the ``(..., B, B)`` tensor
+    (the mean's expansion, the sign, their product, the concatenation's two products); this takes
+    one (the sign) and one product, 40% of L_s's time at the quickstart's size."""
+
+    @staticmethod
+    def forward(ctx, directions: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        difference = angular_matrix_difference(directions, reference)
+        ctx.save_for_backward(difference, directions, reference)
+        # one pass, no |M| tensor
+        return torch.linalg.vector_norm(difference, ord=1) / difference.numel()
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        difference, directions, reference = ctx.saved_tensors
+        sign = torch.sign(difference)
+        scale = grad * (2.0 / difference.numel())
+        grad_directions = (sign @ directions) * scale if ctx.needs_input_grad[0] else None
+        grad_reference = (sign @ reference) * -scale if ctx.needs_input_grad[1] else None
+        return grad_directions, grad_reference
+
+
 class AngularMatrixLoss(nn.Module):
     """L_s: the skeleton-structure constraint, L1 between the 54 x 54 bone-pair cosine matrices."""
 
     def forward(self, pred: MotionGeometry, target: MotionGeometry) -> torch.Tensor:
-        return angular_matrix_difference(pred.bone_directions, target.bone_directions).abs().mean()
+        return _AngularMatrixL1.apply(pred.bone_directions, target.bone_directions)
 
 
 class LatentLoss(nn.Module):
