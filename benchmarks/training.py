@@ -254,8 +254,12 @@ def _run_side(src: Path, steps: int, workdir: Path, profile_steps: int = 0) -> d
 def compare(reference: str, steps: int, rounds: int, profile_steps: int = 0) -> dict:
     """Seconds per quickstart step of commit ``reference`` and of this checkout, ``rounds``
     alternating runs each; their step-0 losses must agree to 1e-5 (relative)."""
+    with tempfile.TemporaryDirectory(prefix="globaldiff-compare-") as scratch:
+        return _compare_in(Path(scratch), reference, steps, rounds, profile_steps)
+
+
+def _compare_in(scratch: Path, reference: str, steps: int, rounds: int, profile_steps: int) -> dict:
     repo = Path(__file__).resolve().parents[1]
-    scratch = Path(tempfile.mkdtemp(prefix="globaldiff-compare-"))
     ref_src = scratch / "ref"
     ref_src.mkdir()
     archive = subprocess.run(

@@ -205,6 +205,13 @@ def test_hand_written_gradients_equal_autograds_of_the_same_formulas():
         strict=True,
     ):
         torch.testing.assert_close(got, want)
+    # in float32 at a training batch's size (32 x 60 frames, ~6 M pairs): the mean stays accurate
+    big = F.normalize(torch.randn(32, 60, 54, 3, generator=gen), dim=-1)
+    big_reference = F.normalize(torch.randn(32, 60, 54, 3, generator=gen), dim=-1)
+    exact = angular_matrix_difference(big.double(), big_reference.double()).abs().mean()
+    torch.testing.assert_close(
+        _AngularMatrixL1.apply(big, big_reference).double(), exact, rtol=1e-6, atol=0
+    )
 
     def smooth_l1(x, beta):
         return F.smooth_l1_loss(x, torch.zeros_like(x), beta=beta)

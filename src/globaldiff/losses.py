@@ -278,14 +278,14 @@ class _AngularMatrixL1(torch.autograd.Function):
     its gradient written out: ``2 / N * sign(M) d`` (``M`` is symmetric). Autograd's own backward
     of ``abs().mean()`` through the product takes four passes over the ``(..., B, B)`` tensor
     (the mean's expansion, the sign, their product, the concatenation's two products); this takes
-    one (the sign) and one product, 40% of L_s's time at the quickstart's size."""
+    one (the sign) and one product."""
 
     @staticmethod
     def forward(ctx, directions: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
         difference = angular_matrix_difference(directions, reference)
         ctx.save_for_backward(difference, directions, reference)
-        # one pass, no |M| tensor
-        return torch.linalg.vector_norm(difference, ord=1) / difference.numel()
+        # not linalg.vector_norm(ord=1): its float32 sum over the ~6 M entries is off by ~5e-4
+        return difference.abs().mean()
 
     @staticmethod
     @torch.autograd.function.once_differentiable
