@@ -17,6 +17,24 @@ BEAT2_NPZ = BEAT2_ROOT / "smplxflame_30" / "2_scott_0_1_1.npz"
 REST_JOINTS_MAT = SHARED_DATA / "smplx" / "rest_joint_position_by_speaker.mat"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _temporary_files_under_pytest(tmp_path_factory):
+    """Everything the tests and their subprocesses put in the temporary folder (Blender's, whose
+    probe leaves with os._exit; torchelastic's; wandb's media and artifact folders) goes into a
+    folder of this session's pytest base directory, which pytest prunes, not into /tmp."""
+    import tempfile
+
+    folder = str(tmp_path_factory.mktemp("tmpdir"))
+    saved = os.environ.get("TMPDIR"), tempfile.tempdir
+    os.environ["TMPDIR"], tempfile.tempdir = folder, folder
+    yield
+    if saved[0] is None:
+        os.environ.pop("TMPDIR", None)
+    else:
+        os.environ["TMPDIR"] = saved[0]
+    tempfile.tempdir = saved[1]
+
+
 def _require(path: Path) -> Path:
     if not path.exists():
         pytest.skip(f"real BEAT2 reference data not found at {path} (set GLOBALDIFF_SHARED_DATA)")

@@ -151,6 +151,28 @@ def test_model_official_trains_at_paper_width(tmp_path):
     assert result["metrics"]["train/loss"] > 0
 
 
+def test_model_official_small_is_the_official_network_at_small_size():
+    """model=official_small: the authors' blocks at model=small's budget (width, depth, heads,
+    face branch, VAE and evaluator), the network row of the synthetic ablation."""
+    from hydra.utils import instantiate
+
+    from globaldiff.config import compose_group
+
+    small, official = compose_group("model", "small"), compose_group("model", "official_small")
+    assert official.generator._target_ == "globaldiff.models.official.OfficialPartsNet"
+    for key in ("width", "depth", "heads"):
+        assert official.generator[key] == small.generator[key]
+    assert (official.face, official.vae, official.evaluator) == (
+        small.face,
+        small.vae,
+        small.evaluator,
+    )
+    net, reference = instantiate(official.generator, 67), instantiate(small.generator, 67)
+    assert isinstance(net, OfficialPartsNet)
+    count = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
+    assert 0.9 < count(net) / count(reference) < 1.1  # 1.90 M against 1.97 M
+
+
 FACE_FIXTURE = FIXTURE.with_name("face.npz")
 
 
