@@ -1,7 +1,5 @@
-# The authors' network (model=official: DiffusionDITNetPartsFixedExpressions2PostNorm, ported in
-# globaldiff.models.official) at model=small's size: width 128, 2 post-norm blocks per stream,
-# 4 heads, with small's face branch, VAE and evaluator. The network row of the synthetic ablation
-# (docs/results/ablation_synthetic.md): the same budget as model=small, the authors' blocks.
+# The authors' network (model=official) at the quickstart's width: 2 blocks per stream, width 128,
+# 4 heads; the face branch, VAE and evaluator of model=small (so the shipped rulers and VAE apply).
 defaults:
   - small
   - _self_
