@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -70,28 +71,37 @@ print(json.dumps({"ms": 1e3 * statistics.median(times),
 """
 
 
+def run_side(command: list[str], threads: int, side: str) -> dict:
+    """Run one side in its own process at ``threads`` threads; its last stdout line is JSON."""
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+    done = subprocess.run(command, capture_output=True, text=True, env=env, check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"the {side} side failed:\n{done.stderr[-3000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def reference_arguments(description: str, threads: int, repeats: int) -> argparse.ArgumentParser:
+    """The options every side-by-side benchmark against the official code takes."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--reference-python", required=True)
+    parser.add_argument("--reference-scripts", required=True, help="the official Scripts/ folder")
+    parser.add_argument("--threads", type=int, default=threads)
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=repeats)
+    return parser
+
+
 def _run(python: str, side: str, args: argparse.Namespace) -> dict:
     numbers = (args.threads, args.batch, args.repeats, args.width, args.depth)
     command = [python, "-c", _TIMING, side, *map(str, numbers)]
     if side == "reference":
         command.append(str(Path(args.reference_scripts).resolve()))
-    import os
-
-    env = {**os.environ, "OMP_NUM_THREADS": str(args.threads)}
-    done = subprocess.run(command, capture_output=True, text=True, env=env, check=False)
-    if done.returncode != 0:
-        raise SystemExit(f"the {side} side failed:\n{done.stderr[-2000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return run_side(command, args.threads, side)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--reference-python", required=True)
-    parser.add_argument("--reference-scripts", required=True, help="the official Scripts/ folder")
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--batch", type=int, default=32)
-    parser.add_argument("--rounds", type=int, default=2)
-    parser.add_argument("--repeats", type=int, default=6)
+    parser = reference_arguments(__doc__.split("\n\n")[0], threads=2, repeats=6)
     parser.add_argument("--width", type=int, default=384, help="per stream (official: 384)")
     parser.add_argument("--depth", type=int, default=6, help="blocks per stream (official: 6)")
     args = parser.parse_args()

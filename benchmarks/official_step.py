@@ -28,14 +28,12 @@ the reference's.
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from official_network import reference_arguments, run_side  # benchmarks/, run as a script
 
 # The reference: the official loop body executed from the file. The loop's first and last lines
 # locate it, so a line-number shift in the file does not silently time something else.
@@ -161,22 +159,8 @@ print(json.dumps({"ms": 1e3 * statistics.median(times),
 """
 
 
-def _run(command: list[str], threads: int, side: str) -> dict:
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
-    done = subprocess.run(command, capture_output=True, text=True, env=env, check=False)
-    if done.returncode != 0:
-        raise SystemExit(f"the {side} side failed:\n{done.stderr[-3000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--reference-python", required=True)
-    parser.add_argument("--reference-scripts", required=True, help="the official Scripts/ folder")
-    parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--batch", type=int, default=32)
-    parser.add_argument("--rounds", type=int, default=2)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser = reference_arguments(__doc__.split("\n\n")[0], threads=1, repeats=5)
     parser.add_argument("--sides", nargs="+", default=["reference", "official", "paper"])
     args = parser.parse_args()
     repo = Path(__file__).resolve().parents[1]
@@ -201,7 +185,7 @@ def main() -> None:
                     command = [args.reference_python, "-c", _REFERENCE, *numbers, scripts]
                 else:
                     command = [sys.executable, "-c", _PROJECT, side, *numbers, scratch]
-                result = _run(command, args.threads, side)
+                result = run_side(command, args.threads, side)
                 figures[side].append(result["ms"])
                 extra = f" (loop lines {result['lines']})" if "lines" in result else ""
                 print(f"  round {round_} {side:>9}: {result['ms']:8.0f} ms{extra}", flush=True)

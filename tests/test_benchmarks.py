@@ -250,3 +250,25 @@ def test_official_network_benchmark_runs_the_three_sides(tmp_path):
         assert any(
             line.strip().startswith(f"{side}:") and "x the reference" in line for line in lines
         )
+
+
+def test_official_step_benchmark_runs_the_projects_side(tmp_path):
+    """benchmarks/official_step.py's project side with the authors' model at paper size, from
+    stand-ins for their released files, on a batch of 2 (the reference side needs the official
+    repository, which runs outside the project; the paper side is the same code path)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / "official_step.py"),
+         "--reference-python", "unused", "--reference-scripts", str(tmp_path),
+         "--sides", "official", "--threads", "1", "--rounds", "1", "--repeats", "1",
+         "--batch", "2"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = done.stdout.splitlines()
+    assert "paper size, batch 2 x 60 frames" in lines[0] and "1 threads" in lines[0]
+    assert any(line.strip().startswith("official:") and "(median of 1)" in line for line in lines)
