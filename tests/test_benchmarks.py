@@ -214,12 +214,28 @@ def test_training_compare_runs_both_commits_and_checks_their_step0_losses():
     assert all(entry["self_ms_per_step"] >= 0 for p in result["profiles"].values() for entry in p)
 
 
-def test_official_network_benchmark_runs_the_three_sides(tmp_path):
-    """benchmarks/official_network.py with a stand-in for the reference's Scripts/ folder (the
-    port under the reference's names: the real one runs outside the project), at a tiny size."""
+def _side_by_side(script: str, python: str, scripts: object, *options: str) -> list[str]:
+    """Run a benchmark against the official code at one round of one repeat on a batch of 2,
+    1 thread; its stdout lines."""
     import subprocess
     import sys
     from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / script), "--reference-python", python,
+         "--reference-scripts", str(scripts), "--threads", "1", "--rounds", "1",
+         "--repeats", "1", "--batch", "2", *options],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout.splitlines()
+
+
+def test_official_network_benchmark_runs_the_three_sides(tmp_path):
+    """benchmarks/official_network.py with a stand-in for the reference's Scripts/ folder (the
+    port under the reference's names: the real one runs outside the project), at a tiny size."""
+    import sys
 
     scripts = tmp_path / "Scripts"
     (scripts / "FM").mkdir(parents=True)
@@ -235,16 +251,9 @@ def test_official_network_benchmark_runs_the_three_sides(tmp_path):
     (scripts / "SMPLXConfig.py").write_text(
         "import numpy as np\ndef GetBodyPartIndices(part, method):\n    return np.arange(6)\n"
     )
-    root = Path(__file__).resolve().parents[1]
-    done = subprocess.run(
-        [sys.executable, str(root / "benchmarks" / "official_network.py"),
-         "--reference-python", sys.executable, "--reference-scripts", str(scripts),
-         "--threads", "1", "--rounds", "1", "--repeats", "1", "--batch", "2", "--width", "128",
-         "--depth", "1"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr[-2000:]
-    lines = done.stdout.splitlines()
+    lines = _side_by_side(
+        "official_network.py", sys.executable, scripts, "--width", "128", "--depth", "1"
+    )
     assert "width 128, depth 1" in lines[0] and "1 threads" in lines[0]
     for side in ("reference", "port", "project"):
         assert any(
@@ -256,19 +265,6 @@ def test_official_step_benchmark_runs_the_projects_side(tmp_path):
     """benchmarks/official_step.py's project side with the authors' model at paper size, from
     stand-ins for their released files, on a batch of 2 (the reference side needs the official
     repository, which runs outside the project; the paper side is the same code path)."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
-    done = subprocess.run(
-        [sys.executable, str(root / "benchmarks" / "official_step.py"),
-         "--reference-python", "unused", "--reference-scripts", str(tmp_path),
-         "--sides", "official", "--threads", "1", "--rounds", "1", "--repeats", "1",
-         "--batch", "2"],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr[-3000:]
-    lines = done.stdout.splitlines()
+    lines = _side_by_side("official_step.py", "unused", tmp_path, "--sides", "official")
     assert "paper size, batch 2 x 60 frames" in lines[0] and "1 threads" in lines[0]
     assert any(line.strip().startswith("official:") and "(median of 1)" in line for line in lines)
