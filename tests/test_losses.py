@@ -232,3 +232,32 @@ def test_hand_written_gradients_equal_autograds_of_the_same_formulas():
     # two frames: no second difference, the plain term
     short = torch.randn(2, 2, 5, 3, generator=gen)
     torch.testing.assert_close(_smooth_l1_with_dynamics(short, 0.02, 10.0), smooth_l1(short, 0.02))
+
+
+def test_hand_written_terms_under_bf16_autocast_compute_in_float32():
+    """trainer=gpu trains under bf16-mixed: the hand-written terms run in float32 inside autocast
+    (as smooth-L1 does) and hand back gradients in each input's dtype; the whole constraint loss
+    goes backward under it."""
+    import torch.nn.functional as F
+
+    from globaldiff.losses import _AngularMatrixL1, _smooth_l1_with_dynamics
+
+    gen = torch.Generator().manual_seed(1)
+    directions = F.normalize(torch.randn(2, 4, 54, 3, generator=gen), dim=-1).requires_grad_()
+    reference = F.normalize(torch.randn(2, 4, 54, 3, generator=gen), dim=-1)
+    residual = (0.05 * torch.randn(2, 6, 5, 3, generator=gen)).bfloat16().requires_grad_()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        angular = _AngularMatrixL1.apply(directions, reference)
+        dynamics = _smooth_l1_with_dynamics(residual, 0.02, 10.0)
+    assert angular.dtype == dynamics.dtype == torch.float32
+    torch.testing.assert_close(angular, _AngularMatrixL1.apply(directions, reference))
+    torch.testing.assert_close(dynamics, _smooth_l1_with_dynamics(residual.float(), 0.02, 10.0))
+    (angular + dynamics).backward()
+    assert directions.grad.dtype == torch.float32 and residual.grad.dtype == torch.bfloat16
+
+    rep, target, rest = _motion("global")
+    noisy = (target + 0.05 * torch.randn_like(target)).requires_grad_(True)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        terms = _call(ConstraintLosses(latent=0), rep, noisy @ torch.eye(333), target, rest)
+    terms["loss"].backward()
+    assert torch.isfinite(noisy.grad).all() and noisy.grad.abs().sum() > 0

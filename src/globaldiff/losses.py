@@ -147,6 +147,11 @@ def _smooth_l1_with_dynamics(
     return _smooth_l1(residual, beta)
 
 
+def _at_least_float32(tensor: torch.Tensor) -> torch.Tensor:
+    """``tensor`` in float32 if it is in a lower precision (autocast's), else as it is."""
+    return tensor.float() if tensor.dtype in (torch.float16, torch.bfloat16) else tensor
+
+
 def _smooth_l1_gradient(residual: torch.Tensor, beta: float, scale: torch.Tensor) -> torch.Tensor:
     """``scale`` x the derivative of smooth-L1 at ``residual``: ``clamp(r / beta, -1, 1)``."""
     if beta > 0:
@@ -166,30 +171,37 @@ class _SmoothL1WithDynamics(torch.autograd.Function):
     """:func:`_smooth_l1_with_dynamics` with its gradient written out. The forward values are
     ``F.smooth_l1_loss``'s; autograd's backward of the two time differences builds and fills a
     zero tensor per slice (six full-size passes for each of the joints' and the anchors' terms,
-    the anchors' being ``(B, T, 330, 3)``), which this replaces with in-place slice updates."""
+    the anchors' being ``(B, T, 330, 3)``), which this replaces with in-place slice updates.
+
+    The maths runs in float32 or above whatever the autocast (as ``F.smooth_l1_loss`` does under
+    it); the gradient comes back in the residual's own dtype."""
 
     @staticmethod
     def forward(ctx, residual: torch.Tensor, beta: float, derivative_weight: float) -> torch.Tensor:
-        velocity = residual.diff(dim=1)
-        acceleration = velocity.diff(dim=1)
-        ctx.save_for_backward(residual, velocity, acceleration)
-        ctx.beta, ctx.derivative_weight = beta, derivative_weight
-        return _smooth_l1(residual, beta) + derivative_weight * (
-            _smooth_l1(velocity, beta) + _smooth_l1(acceleration, beta)
-        )
+        with torch.autocast(residual.device.type, enabled=False):
+            points = _at_least_float32(residual)
+            velocity = points.diff(dim=1)
+            acceleration = velocity.diff(dim=1)
+            loss = _smooth_l1(points, beta) + derivative_weight * (
+                _smooth_l1(velocity, beta) + _smooth_l1(acceleration, beta)
+            )
+        ctx.save_for_backward(points, velocity, acceleration)
+        ctx.beta, ctx.derivative_weight, ctx.dtype = beta, derivative_weight, residual.dtype
+        return loss
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None, None]:
-        residual, velocity, acceleration = ctx.saved_tensors
-        beta, weight = ctx.beta, ctx.derivative_weight
+        points, velocity, acceleration = ctx.saved_tensors
+        beta, weight, grad = ctx.beta, ctx.derivative_weight, grad.to(points.dtype)
         grad_velocity = _smooth_l1_gradient(velocity, beta, grad * weight / velocity.numel())
         _add_time_difference_transpose(
             grad_velocity,
             _smooth_l1_gradient(acceleration, beta, grad * weight / acceleration.numel()),
         )
-        grad_residual = _smooth_l1_gradient(residual, beta, grad / residual.numel())
-        return _add_time_difference_transpose(grad_residual, grad_velocity), None, None
+        grad_points = _smooth_l1_gradient(points, beta, grad / points.numel())
+        grad_points = _add_time_difference_transpose(grad_points, grad_velocity)
+        return grad_points.to(ctx.dtype), None, None
 
 
 class PositionLoss(nn.Module):
@@ -278,24 +290,33 @@ class _AngularMatrixL1(torch.autograd.Function):
     its gradient written out: ``2 / N * sign(M) d`` (``M`` is symmetric). Autograd's own backward
     of ``abs().mean()`` through the product takes four passes over the ``(..., B, B)`` tensor
     (the mean's expansion, the sign, their product, the concatenation's two products); this takes
-    one (the sign) and one product."""
+    one (the sign) and one product.
+
+    The cosines are computed in float32 or above whatever the autocast (under bf16 autocast the
+    product would round them to 3 digits); the gradients come back in the inputs' own dtypes."""
 
     @staticmethod
     def forward(ctx, directions: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
-        difference = angular_matrix_difference(directions, reference)
-        ctx.save_for_backward(difference, directions, reference)
-        # not linalg.vector_norm(ord=1): its float32 sum over the ~6 M entries is off by ~5e-4
-        return difference.abs().mean()
+        with torch.autocast(directions.device.type, enabled=False):
+            directions32, reference32 = _at_least_float32(directions), _at_least_float32(reference)
+            difference = angular_matrix_difference(directions32, reference32)
+            # not linalg.vector_norm(ord=1): its float32 sum over the ~6 M entries is off by ~5e-4
+            loss = difference.abs().mean()
+        ctx.save_for_backward(difference, directions32, reference32)
+        ctx.dtypes = directions.dtype, reference.dtype
+        return loss
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         difference, directions, reference = ctx.saved_tensors
         sign = torch.sign(difference)
-        scale = grad * (2.0 / difference.numel())
-        grad_directions = (sign @ directions) * scale if ctx.needs_input_grad[0] else None
-        grad_reference = (sign @ reference) * -scale if ctx.needs_input_grad[1] else None
-        return grad_directions, grad_reference
+        scale = grad.to(difference.dtype) * (2.0 / difference.numel())
+        grads = [None, None]
+        for index, (points, factor) in enumerate(((directions, scale), (reference, -scale))):
+            if ctx.needs_input_grad[index]:
+                grads[index] = ((sign @ points) * factor).to(ctx.dtypes[index])
+        return grads[0], grads[1]
 
 
 class AngularMatrixLoss(nn.Module):
