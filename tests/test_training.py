@@ -101,3 +101,22 @@ def test_without_a_checkpoint_nothing_is_resumed_so_nothing_is_refused(tmp_path)
     _fake_run(run_dir, compose_config(tmp_path, ["ckpt_path=last", "seed=1"]), False, False)
     other = compose_config(tmp_path, ["ckpt_path=last", "seed=2"])
     assert _finished_result(other, run_dir, _fingerprint(other)) is None
+
+
+def test_the_generator_trains_under_bf16_mixed_with_every_constraint(tmp_path):
+    """trainer=gpu's precision, bf16-mixed, on the CPU: every constraint term (hand-written
+    backward passes included) goes through autocast and the optimizer steps."""
+    from globaldiff.training import train
+
+    from .configs import FAST, compose_config
+
+    cfg = compose_config(
+        tmp_path,
+        ["task=generator", "trainer.precision=bf16-mixed", *FAST, "trainer.max_steps=2",
+         "trainer.val_check_interval=2", "data.batch_size=2"],
+    )  # fmt: skip
+    result = train(cfg)
+    metrics = result["metrics"]
+    assert all(v == v for v in metrics.values())
+    for term in ("angular", "position", "anchor", "latent"):
+        assert metrics[f"train/loss_{term}"] > 0

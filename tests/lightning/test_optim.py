@@ -131,3 +131,22 @@ def test_a_generator_checkpoint_with_the_old_keywords_loads_and_trains_the_same(
     assert built["lr_scheduler"]["scheduler"].get_last_lr() == [1e-4]  # warmup 0: constant
     for name, value in module.state_dict().items():
         assert torch.equal(loaded.state_dict()[name], value), name
+
+
+@pytest.mark.parametrize(
+    ("precision", "clip", "fused"),
+    [("bf16-mixed", 1.0, False), ("16-mixed", 1.0, False), ("bf16-mixed", 0.0, True),
+     ("bf16-mixed", None, True), ("32-true", 1.0, True)],
+)  # fmt: skip
+def test_a_fused_optimizer_is_unfused_only_where_lightning_would_refuse_to_clip_it(
+    precision, clip, fused
+):
+    from types import SimpleNamespace
+
+    config = {"_target_": "torch.optim.AdamW", "_partial_": True, "lr": 1e-3, "fused": True}
+    trainer = SimpleNamespace(precision=precision, gradient_clip_val=clip)
+    built = configured_optimizers([torch.nn.Parameter(torch.zeros(2))], config, None, trainer)
+    assert built.defaults["fused"] is fused
+    assert config["fused"] is True  # the stored config is not changed
+    outside = configured_optimizers([torch.nn.Parameter(torch.zeros(2))], config, None)
+    assert outside.defaults["fused"] is True

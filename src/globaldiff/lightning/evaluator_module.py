@@ -225,7 +225,9 @@ class EvaluatorModule(L.LightningModule):
         self.validation_summary = dict(checkpoint.get("validation_summary") or {})
 
     def configure_optimizers(self):
-        return configured_optimizers(self.autoencoder.parameters(), self.hparams.optimizer, None)
+        return configured_optimizers(
+            self.autoencoder.parameters(), self.hparams.optimizer, None, self._trainer
+        )
 
     def local_rot6d_features(self, rot6d: torch.Tensor) -> torch.Tensor:
         """Features ``(T // 16, feature_dim)`` of one whole sequence of the part's local 6D

@@ -601,7 +601,9 @@ class GlobalDiffModule(L.LightningModule):
 
     def configure_optimizers(self):
         params = [p for p in self.parameters() if p.requires_grad]
-        return configured_optimizers(params, self.hparams.optimizer, self.hparams.scheduler)
+        return configured_optimizers(
+            params, self.hparams.optimizer, self.hparams.scheduler, self._trainer
+        )
 
     # ------------------------------------------------------------------ sampling
     def sampling_network(self, precision: str = "32") -> nn.Module:

@@ -22,6 +22,7 @@ into the same configs.
 from __future__ import annotations
 
 import functools
+import logging
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
@@ -37,6 +38,8 @@ __all__ = [
     "upgrade_legacy",
     "warmup_config",
 ]
+
+log = logging.getLogger(__name__)
 
 # The optimizer names of checkpoints before the _partial_ configs.
 LEGACY_OPTIMIZERS = {"adamw": "torch.optim.AdamW", "adam": "torch.optim.Adam"}
@@ -135,14 +138,34 @@ def upgrade_legacy(
     return optimizer, as_config(scheduler, "scheduler")
 
 
+def _fusable(optimizer: Mapping[str, Any], trainer: Any) -> Mapping[str, Any]:
+    """``optimizer`` without ``fused`` where Lightning refuses it: under mixed precision it will
+    not clip the gradients of an optimizer that unscales them itself (a fused one), even in bf16,
+    which has no scaler. ``fused`` is only the kernel (the update is the same), so the run goes on
+    with torch's default implementation and says so once."""
+    if not optimizer.get("fused") or trainer is None:
+        return optimizer
+    mixed = str(getattr(trainer, "precision", "")).endswith("-mixed")
+    if not (mixed and (getattr(trainer, "gradient_clip_val", None) or 0) > 0):
+        return optimizer
+    log.info(
+        "%s: fused=false under %s with gradient clipping (Lightning does not clip a fused "
+        "optimizer's gradients under mixed precision; the update is the same)",
+        optimizer["_target_"], trainer.precision,
+    )  # fmt: skip
+    return {**optimizer, "fused": False}
+
+
 def configured_optimizers(
     parameters: Iterable[torch.nn.Parameter],
     optimizer: Mapping[str, Any],
     scheduler: Mapping[str, Any] | None,
+    trainer: Any = None,
 ) -> Any:
     """What ``configure_optimizers`` returns for the stored configs: the optimizer, with its
-    scheduler stepped every optimizer step when there is one."""
-    built = instantiate_partial(optimizer)(parameters)
+    scheduler stepped every optimizer step when there is one. ``trainer`` (the module's, if it
+    has one) decides whether a ``fused`` optimizer can be fused (:func:`_fusable`)."""
+    built = instantiate_partial(_fusable(optimizer, trainer))(parameters)
     if scheduler is None:
         return built
     return {

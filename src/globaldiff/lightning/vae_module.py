@@ -265,4 +265,6 @@ class MotionVAEModule(L.LightningModule):
             self.log(f"val/{name}", value, prog_bar=name == "loss", batch_size=size, sync_dist=True)
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
-        return configured_optimizers(self.vae.parameters(), self.hparams.optimizer, None)
+        return configured_optimizers(
+            self.vae.parameters(), self.hparams.optimizer, None, self._trainer
+        )

@@ -18,6 +18,7 @@ module:
     lr: 2.0e-4
     weight_decay: 0.0
     fused: true                   # one kernel for all parameters: the same update, 4x faster on CPU
+                                  # (dropped under mixed precision with clipping: optim._fusable)
   scheduler:                      # 100 warm-up steps, then constant; null: constant
     _target_: globaldiff.lightning.optim.linear_warmup
     _partial_: true
