@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 
 import pytest
 
@@ -268,3 +269,44 @@ def test_official_step_benchmark_runs_the_projects_side(tmp_path):
     lines = _side_by_side("official_step.py", "unused", tmp_path, "--sides", "official")
     assert "paper size, batch 2 x 60 frames" in lines[0] and "1 threads" in lines[0]
     assert any(line.strip().startswith("official:") and "(median of 1)" in line for line in lines)
+
+
+def test_the_complete_ablation_runs_its_lanes_and_scores_every_row(tmp_path, monkeypatch, capsys):
+    """benchmarks/ablation_complete.py --dry-run: the lanes' sweeps, and for finished sweeps the
+    scoring commands with every checkpoint under its row's label, rows in the paper's order."""
+    complete = _benchmark("ablation_complete")
+    monkeypatch.setenv("GLOBALDIFF_ROOT", str(tmp_path))
+    multirun = tmp_path / "outputs" / "multirun"
+    (tmp_path / "data" / "cache" / "synthetic" / "v2_corpus").mkdir(parents=True)
+    labels = {"ablation31_a": ["global + L_j", "global + L_j + L_s", "global + L_j + L_s + L_m"],
+              "ablation31_official": ["authors network + L_j + L_s + L_m"],
+              "ablation31_b": ["local", "global"]}  # fmt: skip
+    for sweep, rows in labels.items():
+        for job, (label, seed) in enumerate((r, s) for r in rows for s in range(3)):
+            folder = multirun / sweep / str(job)
+            (folder / ".hydra").mkdir(parents=True)
+            result = {"ablation_label": label, "seed": seed, "splits": {"test": {"fgd": 1.0}}}
+            (folder / "results.json").write_text(json.dumps(result))
+
+    complete.main(["train", "b", "--dry-run"])
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and all(line.startswith("$ globaldiff-train -m") for line in lines)
+    assert "model=official_small" in lines[0] and "ablation31_official" in lines[0]
+    assert "ckpt_path=last" in lines[1] and "+ablation=local,global" in lines[1]
+
+    complete.main(["score", "--out", str(tmp_path / "out"), "--dry-run"])
+    lines = capsys.readouterr().out.splitlines()
+    depth = next(line for line in lines if "model-error-depth" in line)
+    order = ["local", "global", "global + L_j", "global + L_j + L_s", "global + L_j + L_s + L_m",
+             "authors network + L_j + L_s + L_m"]  # fmt: skip
+    words = shlex.split(depth.removeprefix("$ "))
+    found = [words[i + 1].split("=")[0] for i, w in enumerate(words) if w == "--checkpoint"]
+    assert found == [label for label in order for _ in range(3)]
+    generated = [line for line in lines if line.startswith("$ globaldiff-generate")]
+    assert len(generated) == 6  # seed 0 of each row, for Figure 6
+    assert sum("ablation_parts.py" in line for line in lines) == 3
+    assert any(line.startswith("$ globaldiff-report") for line in lines)
+
+    (multirun / "ablation31_b" / "5" / "results.json").unlink()  # a job not finished
+    with pytest.raises(SystemExit, match="unfinished jobs"):
+        complete.main(["score", "--out", str(tmp_path / "out"), "--dry-run"])
