@@ -17,6 +17,22 @@ BEAT2_NPZ = BEAT2_ROOT / "smplxflame_30" / "2_scott_0_1_1.npz"
 REST_JOINTS_MAT = SHARED_DATA / "smplx" / "rest_joint_position_by_speaker.mat"
 
 
+def pytest_configure(config):
+    """Under pytest-xdist (``-n N``), each worker gets its share of the processors for torch and
+    for the subprocesses it starts: N workers at full width would oversubscribe the cores, and
+    OpenMP's waiting threads then cost more than the parallelism gains."""
+    workers = os.environ.get("PYTEST_XDIST_WORKER_COUNT")
+    if not workers:
+        return
+    import torch
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    threads = max(1, (cores or 1) // int(workers))
+    for key in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(key, str(threads))
+    torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _temporary_files_under_pytest(tmp_path_factory):
     """Everything the tests and their subprocesses put in the temporary folder (Blender's, whose
@@ -51,6 +67,28 @@ def rest_joints_mat() -> Path:
     return _require(REST_JOINTS_MAT)
 
 
+def _built_once(tmp_path_factory, name: str, build) -> Path:
+    """``build(folder)`` once per test session, also under pytest-xdist: the first worker to need
+    it builds it under a lock in the folder all workers share, the others wait and reuse the path
+    it returns (the pattern of pytest-xdist's docs), so no worker trains the same thing again."""
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        return Path(build(tmp_path_factory.mktemp(name)))
+    import json
+    import shutil
+
+    from filelock import FileLock
+
+    shared = tmp_path_factory.getbasetemp().parent
+    record = shared / f"{name}.json"
+    with FileLock(str(shared / f"{name}.lock")):
+        if not record.is_file():
+            folder = shared / name
+            shutil.rmtree(folder, ignore_errors=True)  # what a worker that failed left
+            folder.mkdir()
+            record.write_text(json.dumps(str(build(folder))))
+    return Path(json.loads(record.read_text()))
+
+
 @pytest.fixture(scope="session")
 def generator_ckpt(tmp_path_factory) -> Path:
     """A generator trained for a few steps on the synthetic corpus (speakers 1-4), through
@@ -59,9 +97,11 @@ def generator_ckpt(tmp_path_factory) -> Path:
 
     from .configs import FAST, compose_config
 
-    folder = tmp_path_factory.mktemp("generator")
-    result = train(compose_config(folder, ["task=generator", "loss.latent=0", *FAST]))
-    return Path(result["last_ckpt"])
+    def build(folder: Path) -> Path:
+        result = train(compose_config(folder, ["task=generator", "loss.latent=0", *FAST]))
+        return Path(result["last_ckpt"])
+
+    return _built_once(tmp_path_factory, "generator", build)
 
 
 @pytest.fixture(scope="session")
@@ -73,15 +113,17 @@ def tiny_multirun(tmp_path_factory) -> Path:
 
     from .configs import FAST
 
-    root = tmp_path_factory.mktemp("multirun")
-    sweep = root / "sweep"
-    env = {**os.environ, "GLOBALDIFF_ROOT": str(root)}
-    env.pop("LOCAL_RANK", None)
-    done = subprocess.run(
-        [sys.executable, "-m", "globaldiff.cli.train", "-m", "+ablation=local,global_lj",
-         "seed=0,1", f"hydra.sweep.dir={sweep}", "print_config=false", *FAST,
-         "task.render_clip=false"],  # the clip is tested elsewhere; four would cost a minute
-        cwd=root, env=env, capture_output=True, text=True, timeout=900,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    return sweep
+    def build(root: Path) -> Path:
+        sweep = root / "sweep"
+        env = {**os.environ, "GLOBALDIFF_ROOT": str(root)}
+        env.pop("LOCAL_RANK", None)
+        done = subprocess.run(
+            [sys.executable, "-m", "globaldiff.cli.train", "-m", "+ablation=local,global_lj",
+             "seed=0,1", f"hydra.sweep.dir={sweep}", "print_config=false", *FAST,
+             "task.render_clip=false"],  # the clip is tested elsewhere; four would cost a minute
+            cwd=root, env=env, capture_output=True, text=True, timeout=900,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+        return sweep
+
+    return _built_once(tmp_path_factory, "multirun", build)
