@@ -111,7 +111,6 @@ def tiny_multirun(tmp_path_factory) -> Path:
     """A real 4-job ablation multirun (2 rows x 2 seeds, a few steps each) through the command
     line, sharing one pretrained evaluator: what globaldiff-report and the results notebook read."""
     import subprocess
-    import sys
 
     from .configs import FAST
 
