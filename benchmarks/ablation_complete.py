@@ -45,18 +45,18 @@ OFFICIAL_ROW = [
     "+ablation=global_lj_ls_lm", "model=official_small", "ablation.name=official_full",
     'ablation.label="authors network + L_j + L_s + L_m"', "ablation.order=5", "seed=0,1,2",
 ]  # fmt: skip
-# The full row's seed 2 runs in lane b: its rows are cheaper, and the two lanes then take about
-# the same time. (Lane a first listed all three rows x 3 seeds; cutting the last row off the list
-# keeps its first six jobs' numbers, so the jobs trained under that list resume as they are.)
+# Nine jobs a lane. The per-job times measured in this sweep (AMD EPYC, 1 thread a lane) put the
+# local row, whose forward kinematics chains 55 rotation products, at about the cost of a row with
+# L_j + L_s, so the two lanes take about the same time. Growing the full row's seed list from 0,1
+# to 0,1,2 keeps its first jobs' numbers, so jobs trained under the shorter list resume as they are.
 LANES: dict[str, list[tuple[str, list[str]]]] = {
     "a": [
         ("ablation31_a", ["+ablation=global_lj,global_lj_ls", "seed=0,1,2"]),
-        ("ablation31_full", ["+ablation=global_lj_ls_lm", "seed=0,1"]),
+        ("ablation31_full", ["+ablation=global_lj_ls_lm", "seed=0,1,2"]),
     ],
     "b": [
         ("ablation31_official", OFFICIAL_ROW),
         ("ablation31_b", ["+ablation=local,global", "seed=0,1,2"]),
-        ("ablation31_full_seed2", ["+ablation=global_lj_ls_lm", "seed=2"]),
     ],
 }
 SWEEPS = [name for lane in LANES.values() for name, _ in lane]

@@ -280,7 +280,7 @@ def test_the_complete_ablation_runs_its_lanes_and_scores_every_row(tmp_path, mon
     (tmp_path / "data" / "cache" / "synthetic" / "v2_corpus").mkdir(parents=True)
     full = "global + L_j + L_s + L_m"
     labels = {"ablation31_a": (["global + L_j", "global + L_j + L_s"], [0, 1, 2]),
-              "ablation31_full": ([full], [0, 1]), "ablation31_full_seed2": ([full], [2]),
+              "ablation31_full": ([full], [0, 1, 2]),
               "ablation31_official": (["authors network + L_j + L_s + L_m"], [0, 1, 2]),
               "ablation31_b": (["local", "global"], [0, 1, 2])}  # fmt: skip
     for sweep, (rows, seeds) in labels.items():
@@ -292,10 +292,12 @@ def test_the_complete_ablation_runs_its_lanes_and_scores_every_row(tmp_path, mon
 
     complete.main(["train", "b", "--dry-run"])
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 3 and all(line.startswith("$ globaldiff-train -m") for line in lines)
+    assert len(lines) == 2 and all(line.startswith("$ globaldiff-train -m") for line in lines)
     assert "model=official_small" in lines[0] and "ablation31_official" in lines[0]
-    assert "ckpt_path=last" in lines[1] and "+ablation=local,global" in lines[1]
-    assert "+ablation=global_lj_ls_lm seed=2" in lines[2] and "ablation31_full_seed2" in lines[2]
+    assert "ckpt_path=last" in lines[1] and "+ablation=local,global seed=0,1,2" in lines[1]
+    complete.main(["train", "a", "--dry-run"])
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and "+ablation=global_lj_ls_lm seed=0,1,2" in lines[1]
 
     complete.main(["score", "--out", str(tmp_path / "out"), "--dry-run"])
     lines = capsys.readouterr().out.splitlines()
@@ -307,7 +309,7 @@ def test_the_complete_ablation_runs_its_lanes_and_scores_every_row(tmp_path, mon
     assert found == [label for label in order for _ in range(3)]
     generated = [line for line in lines if line.startswith("$ globaldiff-generate")]
     assert len(generated) == 6  # seed 0 of each row, for Figure 6
-    assert sum("ablation_parts.py" in line for line in lines) == 5
+    assert sum("ablation_parts.py" in line for line in lines) == 4
     assert any(line.startswith("$ globaldiff-report") for line in lines)
 
     (multirun / "ablation31_b" / "5" / "results.json").unlink()  # a job not finished
