@@ -19,8 +19,11 @@ from globaldiff.report import (
     collect_results,
     compare_stats,
     derive_label,
+    difference,
+    format_difference,
     format_markdown,
     plot_caption,
+    step_effects,
     summarize,
     write_report,
 )
@@ -110,7 +113,11 @@ def half_width(values) -> float:
 
 
 def table_lines(markdown: str) -> list[list[str]]:
-    rows = [line for line in markdown.splitlines() if line.startswith("| ") and "---" not in line]
+    """The cells of the report's first table (the ablation table, not the steps below it)."""
+    lines = markdown.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| "))
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("| ")), len(lines))
+    rows = [line for line in lines[start:end] if "---" not in line]
     return [[c.strip() for c in line.strip("|").split("|")] for line in rows]
 
 
@@ -169,7 +176,7 @@ def test_markdown_table_bold_best_and_notes(multirun):
 
 def test_write_report_csv_and_png(multirun):
     paths = write_report(multirun)
-    assert set(paths) == {"markdown", "csv", "png"}
+    assert set(paths) == {"markdown", "csv", "png", "steps_csv"}
     assert all(p.parent == multirun and p.is_file() for p in paths.values())
     assert not list(multirun.glob(".*.tmp*"))  # atomic writes left no temporary files
     with paths["csv"].open(newline="") as handle:
@@ -289,14 +296,17 @@ def test_empty_directory(tmp_path, capsys):
     assert "multirun directory not found" in capsys.readouterr().out
 
 
-def test_cli_prints_the_table_and_writes_three_files(multirun, tmp_path, capsys, monkeypatch):
+def test_cli_prints_the_table_and_writes_four_files(multirun, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "200")  # rich wraps cells at the default 80 columns
     out = tmp_path / "out"
     assert main([str(multirun), "--out", str(out), "--split", "val"]) == 0
     printed = capsys.readouterr().out
     assert "ground truth" in printed and "global + L_j + L_s + L_m" in printed
     assert "wrote" in printed and "ablation.png" in " ".join(printed.split())
-    assert sorted(p.name for p in out.iterdir()) == ["ablation.csv", "ablation.md", "ablation.png"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "ablation.csv", "ablation.md", "ablation.png", "ablation_steps.csv"
+    ]  # fmt: skip
+    assert "Change from the row above" in printed
     assert main([str(multirun)]) == 0
     assert (multirun / "ablation.md").is_file()
 
@@ -512,6 +522,68 @@ def test_welch_p_values_match_scipy(seeded):
     np.testing.assert_allclose(float(csv_rows["global"]["beat_align_p_prev"]), expected_p)
     assert csv_rows["global"]["beat_align_sig_prev"] == "yes"
     assert csv_rows["local"]["beat_align_p_prev"] == "" == csv_rows["local"]["beat_align_sig_prev"]
+
+
+def welch_interval_by_hand(a, b, confidence=0.95) -> tuple[float, float, float]:
+    """Welch's interval of mean(a) - mean(b) and its p, from the textbook formulas."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    se = np.sqrt(va + vb)
+    df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
+    delta = a.mean() - b.mean()
+    half = stats.t.ppf(0.5 + confidence / 2, df) * se
+    return delta - half, delta + half, 2 * stats.t.sf(abs(delta) / se, df)
+
+
+def test_step_effects_are_welch_intervals_of_the_difference(seeded):
+    """Each step: the difference of the means, Welch's 95% interval of it and its p, the same in
+    the Markdown section and in ablation_steps.csv; the jitter columns on the values."""
+    report = build_report(seeded)
+    steps = step_effects(report.rows)
+    order = list(SEEDED)
+    assert [(s["method"], s["previous"]) for s in steps] == [
+        (b, a) for a, b in itertools.pairwise(order)
+    ]
+    for step in steps:
+        for key in ("fgd", "beat_align", "diversity", "face_mse", "jitter", "fingertip_jitter"):
+            row, above = SEEDED[step["method"]][key], SEEDED[step["previous"]][key]
+            diff = step["differences"][key]
+            lo, hi, p = welch_interval_by_hand(row, above)
+            np.testing.assert_allclose(diff.delta, np.mean(row) - np.mean(above), atol=1e-12)
+            np.testing.assert_allclose([diff.lo, diff.hi, diff.p_value], [lo, hi, p], rtol=1e-9)
+    fgd = steps[0]["differences"]["fgd"]  # global - local: -2.1, clearly below 0
+    assert fgd.hi < 0 and fgd.p_value < 0.05
+    markdown = report.markdown()
+    section = markdown[markdown.index("## Change from the row above") :]
+    assert f"| global vs local | {format_difference(fgd)} |" in section
+    assert "excludes 0" in section and "p=" in format_difference(fgd)
+    paths = report.write()
+    with paths["steps_csv"].open(newline="") as handle:
+        lines = list(csv.DictReader(handle))
+    assert [(r["method"], r["previous"]) for r in lines] == [
+        (b, a) for a, b in itertools.pairwise(order)
+    ]
+    np.testing.assert_allclose(
+        [float(lines[0][f"fgd_{s}"]) for s in ("delta", "lo", "hi", "p")],
+        [fgd.delta, fgd.lo, fgd.hi, fgd.p_value],
+    )
+
+
+def test_a_step_from_one_seed_has_no_interval():
+    one = summarize([2.0], [(1.5, 2.5)])
+    three = summarize([1.0, 1.2, 1.1])
+    assert difference(one, three).lo is None and difference(one, three).p_value is None
+    np.testing.assert_allclose(difference(one, three).delta, 0.9)
+    assert format_difference(difference(one, three)) == "+0.9"
+    assert difference(None, three) is None and format_difference(None) == "-"
+    flat = difference(summarize([1.0, 1.0]), summarize([1.0, 1.0]))
+    assert (flat.delta, flat.lo, flat.hi, flat.p_value) == (0.0, 0.0, 0.0, 1.0)
+
+
+def test_one_model_row_has_no_steps(tmp_path):
+    write_job(tmp_path / "0", ablation_label="global", seed=0, splits={"test": {"fgd": 1.0}})
+    report = build_report(tmp_path)
+    assert step_effects(report.rows) == [] and "Change from the row above" not in report.markdown()
 
 
 def test_separated_rows_unmarked_overlapping_rows_marked(seeded):

@@ -12,7 +12,12 @@ marked (see :data:`LEGEND` and :func:`compare_stats`)::
     from globaldiff.report import write_report
 
     paths = write_report("outputs/multirun/2026-12-13_10-00-00", split="test")
-    # {"markdown": .../ablation.md, "csv": .../ablation.csv, "png": .../ablation.png}
+    # {"markdown": .../ablation.md, "csv": .../ablation.csv, "png": .../ablation.png,
+    #  "steps_csv": .../ablation_steps.csv}
+
+Each ablation step (a model row against the row above it) is also given as the difference of the
+means with its 95% Welch interval and p (:func:`step_effects`): the table's marks say whether a
+step is significant, the steps say by how much it moved each metric.
 
 or from the shell ``globaldiff-report outputs/multirun/2026-12-13_10-00-00 [--split val]``.
 
@@ -33,6 +38,7 @@ import warnings
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +55,7 @@ __all__ = [
     "PAPER_ROWS",
     "SIGNIFICANCE_LEVEL",
     "Comparison",
+    "Difference",
     "MetricStats",
     "Report",
     "aggregate",
@@ -58,15 +65,20 @@ __all__ = [
     "compare_stats",
     "csv_columns",
     "derive_label",
+    "difference",
     "evaluation_settings",
     "format_cell",
+    "format_difference",
     "format_markdown",
+    "format_steps_markdown",
     "legend",
     "plot_caption",
+    "step_effects",
     "summarize",
     "table_cells",
     "table_metrics",
     "write_report",
+    "write_steps_csv",
 ]
 
 SPLITS = EVALUATED_SPLITS
@@ -102,6 +114,7 @@ CSV_STATS = (
     "mean", "std", "n", "half_width", "lo", "hi", "interval", "boot_half_width",
     "p_prev", "sig_prev", "p_best", "sig_best",
 )  # fmt: skip
+DIFF_STATS = ("delta", "lo", "hi", "p")  # per metric in ablation_steps.csv
 LEGEND_LINES = (
     "cells: mean ± half-width of the 95% confidence interval of the mean across seeds, "
     "h = t(0.975, n-1) · s / √n (Student t; s the sample standard deviation, ddof=1; n seeds). "
@@ -123,7 +136,22 @@ CLOSEST_LEGEND = (
     "smallest: bold is the smallest |mean - ground truth|, and the marks test the per-seed "
     "distance |value - ground truth| (a one-seed row: its interval mapped to that distance)."
 )
-OUTPUT_NAMES = {"markdown": "ablation.md", "csv": "ablation.csv", "png": "ablation.png"}
+OUTPUT_NAMES = {
+    "markdown": "ablation.md",
+    "csv": "ablation.csv",
+    "png": "ablation.png",
+    "steps_csv": "ablation_steps.csv",
+}
+STEPS_TITLE = "Change from the row above"
+STEPS_LEGEND = (
+    "each model row against the model row above it (the ablation's steps): the difference of "
+    "the row means (the row minus the row above) with the 95% confidence interval of that "
+    "difference from Welch's t-test (unequal variances, Welch-Satterthwaite degrees of freedom: "
+    "`scipy.stats.ttest_ind(a, b, equal_var=False).confidence_interval(0.95)`) and its two-sided "
+    "p; the difference is significant at 0.05 when the interval excludes 0. For the jitter "
+    "columns this is the change of the value itself (the table's marks test the distance to the "
+    "ground truth's). `-`: a row has one seed, or no value."
+)
 
 Stat = tuple[float, float | None]
 Interval = tuple[float, float]
@@ -192,6 +220,19 @@ class Comparison:
         if self.test == "overlap":
             return "overlap" if self.overlap else "no overlap"
         return ""
+
+
+@dataclass(frozen=True)
+class Difference:
+    """One metric's change between two rows (:func:`difference`): ``delta`` = mean of the row
+    minus mean of the other, ``(lo, hi)`` the 95% Welch confidence interval of ``delta`` and
+    ``p_value`` Welch's two-sided p; the last three are ``None`` when a row has one seed (or the
+    test is undefined)."""
+
+    delta: float
+    lo: float | None = None
+    hi: float | None = None
+    p_value: float | None = None
 
 
 def _natural_key(path: Path) -> list[Any]:
@@ -549,6 +590,101 @@ def compare_stats(
     return Comparison(other, "overlap", overlap=overlap, significant=not overlap)
 
 
+def difference(a: MetricStats | None, b: MetricStats | None) -> Difference | None:
+    """How much ``a`` differs from ``b`` (one metric of two rows): ``mean(a) - mean(b)`` with the
+    95% confidence interval of the difference from Welch's t-test on the per-seed values
+    (``scipy.stats.ttest_ind(a, b, equal_var=False).confidence_interval``; Welch-Satterthwaite
+    degrees of freedom) and its p-value. ``None`` when either side has no value; only the
+    difference when either has one value. Two rows that do not vary get a zero-width interval.
+    """
+    from scipy import stats
+
+    if a is None or b is None:
+        return None
+    delta = a.mean - b.mean
+    if a.n < 2 or b.n < 2:
+        return Difference(delta)
+    if np.ptp(a.values) == 0 and np.ptp(b.values) == 0:
+        return Difference(delta, delta, delta, _welch_p(a.values, b.values))
+    with warnings.catch_warnings():  # nearly constant samples: scipy's precision warning
+        warnings.simplefilter("ignore", RuntimeWarning)
+        result = stats.ttest_ind(a.values, b.values, equal_var=False)
+        lo, hi = result.confidence_interval(CONFIDENCE)
+    if not all(math.isfinite(float(v)) for v in (lo, hi, result.pvalue)):
+        return Difference(delta)
+    return Difference(delta, float(lo), float(hi), float(result.pvalue))
+
+
+def step_effects(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The ablation's steps: every model row of :func:`aggregate`'s ``rows`` after the first
+    against the model row above it, ``{"method": str, "previous": str, "differences": {metric:
+    Difference | None}}`` for the table's metrics (:func:`table_metrics`), in row order."""
+    metrics = table_metrics(rows)
+    models = [row for row in rows if row["kind"] == "model"]
+    return [
+        {
+            "method": row["method"],
+            "previous": previous["method"],
+            "differences": {
+                key: difference(_stats(row, key), _stats(previous, key)) for key, _, _ in metrics
+            },
+        }
+        for previous, row in pairwise(models)
+    ]
+
+
+def format_difference(diff: Difference | None) -> str:
+    """``"-12.34 [-40.1, 15.5] p=0.31"`` (4 significant digits, p to 2), ``"-12.34"`` without an
+    interval, ``"-"`` without a value."""
+    if diff is None:
+        return "-"
+    text = f"{diff.delta:+.4g}"
+    if diff.lo is None or diff.hi is None:
+        return text
+    text += f" [{diff.lo:+.4g}, {diff.hi:+.4g}]"
+    return text + (f" p={diff.p_value:.2g}" if diff.p_value is not None else "")
+
+
+def format_steps_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The Markdown section ``## Change from the row above`` (:func:`step_effects`, one line a
+    step, :func:`format_difference` cells) with its legend; ``""`` with fewer than two model
+    rows."""
+    steps = step_effects(rows)
+    if not steps:
+        return ""
+    metrics = table_metrics(rows)
+    header = ["step", *(name for _, name, _ in metrics)]
+    lines = [f"## {STEPS_TITLE}", "", "| " + " | ".join(header) + " |"]
+    lines.append("|" + "|".join([" --- "] + [" ---: "] * (len(header) - 1)) + "|")
+    for step in steps:
+        name = f"{step['method']} vs {step['previous']}".replace("|", "\\|")
+        cells = [format_difference(step["differences"][key]) for key, _, _ in metrics]
+        lines.append("| " + " | ".join([name, *cells]) + " |")
+    return "\n".join([*lines, "", STEPS_LEGEND]) + "\n"
+
+
+def write_steps_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """:func:`step_effects` as CSV: ``method, previous`` then per metric ``<key>_delta``,
+    ``<key>_lo``, ``<key>_hi``, ``<key>_p`` (empty where undefined); written atomically."""
+    path = Path(path)
+    metrics = table_metrics(rows)
+    with atomic_output(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            ["method", "previous", *(f"{k}_{s}" for k, _, _ in metrics for s in DIFF_STATS)]
+        )
+        for step in step_effects(rows):
+            cells: list[Any] = [step["method"], step["previous"]]
+            for key, _, _ in metrics:
+                diff = step["differences"][key]
+                values = (
+                    (None,) * 4 if diff is None else (diff.delta, diff.lo, diff.hi, diff.p_value)
+                )
+                cells += [_number(v) for v in values]
+            writer.writerow(cells)
+    return path
+
+
 def _distance(stats: MetricStats | None, target: float | None) -> MetricStats | None:
     """``stats`` as distances ``|value - target|``, the intervals mapped likewise."""
     if stats is None or target is None:
@@ -856,18 +992,22 @@ class Report:
         return legend(self.rows)
 
     def markdown(self) -> str:
-        return format_markdown(self.rows, self.title, [*self.legend, *self.notes])
+        """The table with its legend and notes, then :func:`format_steps_markdown`."""
+        table = format_markdown(self.rows, self.title, [*self.legend, *self.notes])
+        steps = format_steps_markdown(self.rows)
+        return f"{table}\n{steps}" if steps else table
 
     def write(self, out_dir: str | Path | None = None) -> dict[str, Path]:
-        """Write ``ablation.md``, ``ablation.csv`` and ``ablation.png`` (each atomically) to
-        ``out_dir`` (default: the multirun directory); returns ``{"markdown", "csv", "png"}``
-        -> path."""
+        """Write ``ablation.md``, ``ablation.csv``, ``ablation.png`` and ``ablation_steps.csv``
+        (:func:`write_steps_csv`), each atomically, to ``out_dir`` (default: the multirun
+        directory); returns ``{"markdown", "csv", "png", "steps_csv"}`` -> path."""
         out = Path(out_dir) if out_dir is not None else self.multirun_dir
         paths = {kind: out / name for kind, name in OUTPUT_NAMES.items()}
         with atomic_output(paths["markdown"]) as tmp:
             tmp.write_text(self.markdown(), encoding="utf-8")
         write_csv(self.rows, paths["csv"])
         plot_rows(self.rows, paths["png"], title=self.title)
+        write_steps_csv(self.rows, paths["steps_csv"])
         return paths
 
 
@@ -1022,10 +1162,10 @@ def build_report(multirun_dir: str | Path, split: str = "test") -> Report:
 def write_report(
     multirun_dir: str | Path, out_dir: str | Path | None = None, split: str = "test"
 ) -> dict[str, Path]:
-    """Aggregate ``multirun_dir`` and write ``ablation.md``, ``ablation.csv`` and
-    ``ablation.png`` into ``out_dir`` (default: ``multirun_dir``).
+    """Aggregate ``multirun_dir`` and write ``ablation.md``, ``ablation.csv``, ``ablation.png``
+    and ``ablation_steps.csv`` into ``out_dir`` (default: ``multirun_dir``).
 
-    Returns ``{"markdown": path, "csv": path, "png": path}``. Raises as
+    Returns ``{"markdown": path, "csv": path, "png": path, "steps_csv": path}``. Raises as
     :func:`collect_results` does.
     """
     return build_report(multirun_dir, split).write(out_dir)

@@ -5,7 +5,9 @@
 Reads every ``<job>/results.json`` below MULTIRUN_DIR, groups the jobs by configuration (ignoring
 the seed), prints the table (mean ± 95% interval over seeds, the best row in bold, † / ≈ where a
 difference from the row above / the best row is not significant; the legend says exactly how) and
-writes ``ablation.md``, ``ablation.csv`` and ``ablation.png`` to MULTIRUN_DIR (or --out).
+prints each ablation step's change from the row above (the difference of the means with its 95% Welch
+interval and p), and writes ``ablation.md``, ``ablation.csv``, ``ablation.png`` and
+``ablation_steps.csv`` to MULTIRUN_DIR (or --out).
 :func:`globaldiff.report.write_report` is the plain function behind it.
 """
 
@@ -45,7 +47,15 @@ def main(argv: list[str] | None = None) -> int:
     from rich.markup import escape
     from rich.table import Table
 
-    from ..report import build_report, table_cells
+    from ..report import (
+        STEPS_LEGEND,
+        STEPS_TITLE,
+        build_report,
+        format_difference,
+        step_effects,
+        table_cells,
+        table_metrics,
+    )
 
     console = Console()
     try:
@@ -75,6 +85,18 @@ def main(argv: list[str] | None = None) -> int:
         console.print(f"legend: {escape(line)}", highlight=False)
     for note in report.notes:
         console.print(f"note: {escape(note)}", highlight=False)
+    steps = step_effects(report.rows)
+    if steps:
+        table = Table(title=STEPS_TITLE)
+        table.add_column("step")
+        keys = [key for key, _, _ in table_metrics(report.rows)]
+        for name in (name for _, name, _ in table_metrics(report.rows)):
+            table.add_column(name, justify="right")
+        for step in steps:
+            cells = [format_difference(step["differences"][key]) for key in keys]
+            table.add_row(escape(f"{step['method']} vs {step['previous']}"), *map(escape, cells))
+        console.print(table)
+        console.print(f"legend: {escape(STEPS_LEGEND)}", highlight=False)
     console.print("wrote " + ", ".join(escape(str(p)) for p in paths.values()), highlight=False)
     return 0
 
