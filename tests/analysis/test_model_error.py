@@ -7,11 +7,18 @@ import csv
 
 import numpy as np
 import pytest
+import torch
 from scipy import stats
 
-from globaldiff.analysis.model_error import depth_profiles
+from globaldiff.analysis.model_error import (
+    LEVELS,
+    depth_profiles,
+    level_summaries,
+    motion_level_errors,
+)
 from globaldiff.cli.train import train
 from globaldiff.kinematics import Skeleton
+from globaldiff.representation import MotionRepresentation
 
 from ..configs import FAST, compose_config
 
@@ -28,6 +35,96 @@ def test_depth_profiles_mean_and_t_interval_over_checkpoints():
     np.testing.assert_allclose(profile.high - profile.mean, half)
     (single,) = depth_profiles({"one": seeds[:1]})
     np.testing.assert_allclose(single.low, single.high)  # no interval from one seed
+
+
+REST = Skeleton.smplx().rest_joints.double()  # (55, 3), the built-in neutral body
+
+
+def _below(joint: int) -> list[int]:
+    """The joints whose path to the root passes through ``joint`` (not ``joint`` itself)."""
+    parents = Skeleton.smplx().parents
+
+    def ancestors(j):
+        while j > 0:
+            j = parents[j]
+            yield j
+
+    return [j for j in range(55) if joint in ancestors(j)]
+
+
+def _frames(kind: str, poses: torch.Tensor) -> torch.Tensor:
+    """Raw frames ``(1, T, 333)`` of local axis-angle ``poses`` ``(T, 165)``, root at the origin."""
+    translation = torch.zeros(poses.shape[0], 3, dtype=torch.float64)
+    return MotionRepresentation(kind).from_axis_angle(poses, translation)[None]
+
+
+@pytest.mark.parametrize("kind", ["global", "local"])
+def test_level_errors_of_a_turned_leaf_joint(kind):
+    """A leaf joint (the jaw) turned by theta about its own z axis moves no joint and no bone, so
+    only its anchors and rotation see it: the +-x and +-y anchors move 2 d sin(theta / 2), the +-z
+    ones not at all, and the means run over the 55 joints."""
+    theta, distance = 0.3, 0.05
+    rest = REST[None]
+    still = torch.zeros(10, 165, dtype=torch.float64)
+    turned = still.clone()
+    turned[:, 22 * 3 + 2] = theta  # the jaw (a leaf; every parent at identity)
+    representation = MotionRepresentation(kind)
+    errors = motion_level_errors(
+        _frames(kind, still), _frames(kind, turned), rest, representation, seed_frames=2
+    )
+    np.testing.assert_allclose(errors.joints_m, 0.0, atol=1e-12)
+    np.testing.assert_allclose(errors.angular_l1, 0.0, atol=1e-12)
+    np.testing.assert_allclose(errors.rotation_deg, np.degrees(theta) / 55, rtol=1e-9)
+    anchor = 4 / 6 * 2 * distance * np.sin(theta / 2) / 55
+    np.testing.assert_allclose(errors.anchors_m, anchor, rtol=1e-9)
+    same = motion_level_errors(_frames(kind, turned), _frames(kind, turned), rest, representation)
+    assert all(same.level(name) == pytest.approx(0.0, abs=1e-12) for name, _, _ in LEVELS)
+
+
+def test_a_turned_elbow_moves_its_chain_and_bones():
+    """Turning an elbow moves the joints below it (positions), and the forearm's and hand's bones
+    (cosines), in both representations alike: the errors are the motion's, not the encoding's."""
+    rest = REST[None]
+    still = torch.zeros(6, 165, dtype=torch.float64)
+    turned = still.clone()
+    turned[:, 18 * 3 + 1] = 0.5  # the left elbow
+    found = {
+        kind: motion_level_errors(
+            _frames(kind, still), _frames(kind, turned), rest, MotionRepresentation(kind)
+        )
+        for kind in ("global", "local")
+    }
+    below = _below(18)
+    for errors in found.values():
+        assert errors.angular_l1 > 0 and errors.anchors_m > 0
+        assert (errors.joints_m[below] > 0.01).all()
+        assert np.count_nonzero(errors.joints_m > 1e-9) == len(below)
+    for name, _, _ in LEVELS:
+        np.testing.assert_allclose(
+            found["global"].level(name), found["local"].level(name), rtol=1e-9
+        )
+
+
+def test_level_summaries_mean_and_t_interval_over_checkpoints():
+    rest = REST[None]
+    still = torch.zeros(4, 165, dtype=torch.float64)
+    representation = MotionRepresentation("global")
+    runs = []
+    for angle in (0.1, 0.2, 0.4):
+        turned = still.clone()
+        turned[:, 22 * 3 + 2] = angle
+        made = _frames("global", turned)
+        runs.append(motion_level_errors(_frames("global", still), made, rest, representation))
+    summaries = level_summaries({"jaw": runs})
+    assert [s.level for s in summaries] == [name for _, name, _ in LEVELS]
+    rotation = next(s for s in summaries if s.level == "global rotation")
+    values = np.degrees([0.1, 0.2, 0.4]) / 55
+    np.testing.assert_allclose(rotation.values, values, rtol=1e-9)
+    half = stats.t.ppf(0.975, 2) * values.std(ddof=1) / np.sqrt(3)
+    np.testing.assert_allclose(
+        [rotation.low, rotation.high], values.mean() + np.array([-half, half])
+    )
+    assert rotation.unit == "deg"
 
 
 @pytest.fixture(scope="module")
@@ -64,6 +161,19 @@ def test_the_command_writes_depth_profiles(generators, tmp_path):
     assert (out / "model_error_depth.png").stat().st_size > 10_000
     with open(out / "model_error_joints.csv") as handle:
         assert len(list(csv.DictReader(handle))) == 55 * 4  # 3 checkpoints and the reference
+    with open(out / "model_error_levels.csv") as handle:
+        levels = {(r["label"], r["level"]): r for r in csv.DictReader(handle)}
+    names = [name for _, name, _ in LEVELS]
+    assert set(levels) == {(label, name) for label in ("local", "global", "seed held still")
+                           for name in names}  # fmt: skip
+    assert levels[("global", "global rotation")]["checkpoints"] == "2"
+    assert all(float(r["mean"]) > 0 for r in levels.values())
+    # the same windows as the depth profile: its joint mean over the 55 joints
+    with open(out / "model_error_joints.csv") as handle:
+        joints = [float(r["error_m"]) for r in csv.DictReader(handle) if r["label"] == "local"]
+    np.testing.assert_allclose(
+        float(levels[("local", "joint position")]["mean"]), np.mean(joints), rtol=1e-4
+    )
 
 
 def test_a_missing_checkpoint_is_one_clear_error(tmp_path, capsys):

@@ -6,6 +6,14 @@ from the true seed frames, speech and speaker, and each joint's position is comp
 recording's. Positions are taken relative to the pelvis, so the root's own drift is left out and
 what remains is what the kinematic chain adds. Several checkpoints of one label (seeds) give a
 per-depth mean with a t-interval over them.
+
+The same windows are also measured at each level the paper's multi-level constraints act on
+(:class:`LevelErrors`): joint positions (L_pos), the six virtual anchors of each joint, which carry
+its orientation (L_j), the bone-pair cosine matrix (L_s), and the joints' global rotations. A
+term that works should lower its own level's error; whether that shows in FGD is the table's
+question. (L_m's level, the VAE's latents, is not measured here.) These are generative samples
+against one recording, not reconstructions, so part of every error is legitimate variety: compare
+rows, and the reference of a model that does not move (:data:`HELD_SEED`).
 """
 
 from __future__ import annotations
@@ -19,16 +27,25 @@ import numpy as np
 import torch
 
 from ..data.windows import MotionBatch
-from ..kinematics import Skeleton
+from ..kinematics import Skeleton, geodesic_angle
+from ..losses import MotionGeometry
 from ..utils import atomic_output
 
 __all__ = [
+    "LEVELS",
     "DepthProfile",
+    "LevelErrors",
+    "LevelSummary",
     "depth_profiles",
     "generated_joint_errors",
+    "generated_level_errors",
     "held_seed_joint_errors",
+    "held_seed_level_errors",
+    "level_summaries",
+    "motion_level_errors",
     "plot_depth_profiles",
     "write_depth_csv",
+    "write_levels_csv",
 ]
 
 
@@ -36,40 +53,99 @@ __all__ = [
 HELD_SEED = "seed held still"
 
 
-def _pelvis_relative_error(
-    true: torch.Tensor, made: torch.Tensor, batch: MotionBatch, representation, seed_frames: int
-) -> torch.Tensor:
-    """``(B, W - S, 55)`` joint position errors of ``made`` against ``true`` (raw frames
-    ``(B, W, 333)``), each pose relative to its own pelvis, after the ``S`` seed frames."""
-    skeleton = Skeleton.smplx(batch["rest_joints"][:, None].double())
-    true_p = representation.positions(true.double(), skeleton)
-    made_p = representation.positions(made.double(), skeleton)
-    error = ((made_p - made_p[..., :1, :]) - (true_p - true_p[..., :1, :])).norm(dim=-1)
-    return error[:, seed_frames:]
+# (field of LevelErrors, name, unit) of each level, in the order tables show them.
+LEVELS = (
+    ("joints_m", "joint position", "m"),
+    ("anchors_m", "anchor position", "m"),
+    ("angular_l1", "bone-pair cosine", "L1"),
+    ("rotation_deg", "global rotation", "deg"),
+)
 
 
-def _mean_over_frames(errors: Iterable[torch.Tensor]) -> np.ndarray:
-    total, count = None, 0
-    for error in errors:
-        summed = error.sum(dim=(0, 1))
-        total = summed if total is None else total + summed
-        count += error.shape[0] * error.shape[1]
-    if total is None:
+@dataclass(frozen=True)
+class LevelErrors:
+    """One model's errors at each constraint level, means over the frames after the seed and over
+    the windows: ``joints_m`` ``(55,)`` each joint's pelvis-relative position error (metres; the
+    level of L_pos), ``anchors_m`` the pelvis-relative error of the 6 virtual anchors of every
+    joint (metres; L_j), ``angular_l1`` the mean absolute difference of the 54 x 54 bone-pair
+    cosines (L_s), ``rotation_deg`` the mean geodesic angle between the joints' global rotations
+    (degrees)."""
+
+    joints_m: np.ndarray
+    anchors_m: float
+    angular_l1: float
+    rotation_deg: float
+
+    def level(self, name: str) -> float:
+        """The scalar of one of :data:`LEVELS`' fields (``joints_m``: the mean over joints)."""
+        value = getattr(self, name)
+        return float(np.mean(value)) if name == "joints_m" else float(value)
+
+
+def _frame_errors(
+    true: torch.Tensor,
+    made: torch.Tensor,
+    rest_joints: torch.Tensor,
+    representation,
+    seed_frames: int,
+    anchor_distance: float = 0.05,
+) -> tuple[torch.Tensor, ...]:
+    """Per frame after the ``S`` seed frames of raw frames ``(B, W, 333)`` on ``rest_joints``
+    ``(B, 55, 3)``: joint errors ``(B, W - S, 55)``, then the anchor, cosine and rotation errors,
+    each ``(B, W - S)`` (the frame's mean over its points / pairs / joints)."""
+    rest = rest_joints.double()
+    truth = MotionGeometry(true.double(), rest, representation, anchor_distance)
+    sample = MotionGeometry(made.double(), rest, representation, anchor_distance)
+    true_root, made_root = truth.positions[..., :1, :], sample.positions[..., :1, :]
+    joints = ((sample.positions - made_root) - (truth.positions - true_root)).norm(dim=-1)
+    anchors = (sample.anchors - made_root[..., None, :]) - (truth.anchors - true_root[..., None, :])
+    angular = (sample.angular - truth.angular).abs().mean(dim=(-1, -2))
+    rotation = geodesic_angle(sample.global_rotations, truth.global_rotations).mean(dim=-1)
+    after = slice(seed_frames, None)
+    return (
+        joints[:, after],
+        anchors.norm(dim=-1).mean(dim=(-1, -2))[:, after],
+        angular[:, after],
+        torch.rad2deg(rotation)[:, after],
+    )
+
+
+def _mean_levels(errors: Iterable[tuple[torch.Tensor, ...]]) -> LevelErrors:
+    totals: list[torch.Tensor] | None = None
+    count = 0
+    for batch_errors in errors:
+        summed = [e.sum(dim=(0, 1)) for e in batch_errors]
+        totals = summed if totals is None else [t + s for t, s in zip(totals, summed, strict=True)]
+        count += batch_errors[0].shape[0] * batch_errors[0].shape[1]
+    if totals is None or count == 0:
         raise ValueError("no windows to analyse")
-    return (total / count).numpy()
+    joints, anchors, angular, rotation = (t / count for t in totals)
+    return LevelErrors(joints.numpy(), float(anchors), float(angular), float(rotation))
+
+
+def motion_level_errors(
+    true: torch.Tensor,
+    made: torch.Tensor,
+    rest_joints: torch.Tensor,
+    representation,
+    seed_frames: int = 0,
+) -> LevelErrors:
+    """:class:`LevelErrors` of raw frames ``made`` against ``true`` (both ``(B, W, 333)`` in
+    ``representation``, on per-window ``rest_joints`` ``(B, 55, 3)``), after ``seed_frames``."""
+    return _mean_levels([_frame_errors(true, made, rest_joints, representation, seed_frames)])
 
 
 @torch.no_grad()
-def generated_joint_errors(
+def generated_level_errors(
     module, batches: Iterable[MotionBatch], seed: int = 0, precision: str = "32"
-) -> np.ndarray:
-    """Mean pelvis-relative position error per joint ``(55,)`` in metres of ``module``'s windows.
+) -> LevelErrors:
+    """:class:`LevelErrors` of ``module``'s windows against the recordings.
 
     ``module`` is a :class:`~globaldiff.lightning.GlobalDiffModule`; each batch holds whole
     windows (``motion (B, W, 333)`` raw, in the module's representation, with its ``seed``,
     ``audio``, ``speaker`` and ``rest_joints``). Each window is generated as one window from its
-    true seed (``generate`` with ``window=W``), and the error is averaged over the frames after the
-    seed and over the windows.
+    true seed (``generate`` with ``window=W``), and the errors are averaged over the frames after
+    the seed and over the windows.
     """
     frames = int(module.hparams.seed_frames)
 
@@ -80,27 +156,91 @@ def generated_joint_errors(
                 batch["audio"].float(), batch["speaker"], seed_motion=batch["seed"].float(),
                 window=motion.shape[1], seed=seed + k, precision=precision,
             )  # fmt: skip
-            yield _pelvis_relative_error(
-                motion, out["motion"], batch, module.representation, frames
+            yield _frame_errors(
+                motion, out["motion"], batch["rest_joints"], module.representation, frames
             )
 
-    return _mean_over_frames(errors())
+    return _mean_levels(errors())
+
+
+def generated_joint_errors(
+    module, batches: Iterable[MotionBatch], seed: int = 0, precision: str = "32"
+) -> np.ndarray:
+    """Mean pelvis-relative position error per joint ``(55,)`` in metres of ``module``'s windows
+    (:func:`generated_level_errors`' ``joints_m``)."""
+    return generated_level_errors(module, batches, seed, precision).joints_m
 
 
 @torch.no_grad()
-def held_seed_joint_errors(
+def held_seed_level_errors(
     batches: Iterable[MotionBatch], representation, seed_frames: int
-) -> np.ndarray:
-    """The same errors as :func:`generated_joint_errors` for a window that holds its last seed
-    frame still: the reference of a model that does not move (``(55,)`` metres)."""
+) -> LevelErrors:
+    """The same errors as :func:`generated_level_errors` for a window that holds its last seed
+    frame still: the reference of a model that does not move."""
 
     def errors():
         for batch in batches:
             motion = batch["motion"].double()
             held = motion[:, seed_frames - 1 : seed_frames].expand_as(motion)
-            yield _pelvis_relative_error(motion, held, batch, representation, seed_frames)
+            yield _frame_errors(motion, held, batch["rest_joints"], representation, seed_frames)
 
-    return _mean_over_frames(errors())
+    return _mean_levels(errors())
+
+
+def held_seed_joint_errors(
+    batches: Iterable[MotionBatch], representation, seed_frames: int
+) -> np.ndarray:
+    """:func:`held_seed_level_errors`' per-joint position errors ``(55,)`` (metres)."""
+    return held_seed_level_errors(batches, representation, seed_frames).joints_m
+
+
+@dataclass(frozen=True)
+class LevelSummary:
+    """One label's error at one level (:data:`LEVELS`) over its checkpoints: the mean, its 95%
+    t-interval (the mean where only one) and the per-checkpoint values."""
+
+    label: str
+    level: str
+    unit: str
+    mean: float
+    low: float
+    high: float
+    values: tuple[float, ...]
+
+
+def level_summaries(errors: Mapping[str, Sequence[LevelErrors]]) -> list[LevelSummary]:
+    """Per label and level, the mean over the label's checkpoints with a 95% t-interval."""
+    from scipy import stats
+
+    summaries = []
+    for label, runs in errors.items():
+        for field, name, unit in LEVELS:
+            values = np.array([run.level(field) for run in runs], dtype=float)
+            mean, half = float(values.mean()), 0.0
+            if len(values) > 1:
+                n = len(values)
+                half = float(stats.t.ppf(0.975, n - 1) * values.std(ddof=1) / np.sqrt(n))
+            summaries.append(
+                LevelSummary(label, name, unit, mean, mean - half, mean + half, tuple(values))
+            )
+    return summaries
+
+
+def write_levels_csv(summaries: Sequence[LevelSummary], path: str | Path) -> Path:
+    """``label, level, unit, mean, ci_low, ci_high, checkpoints, values`` (the per-checkpoint
+    values joined by ``;``), one line per label and level; written atomically."""
+    path = Path(path)
+    with atomic_output(path) as tmp, tmp.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            ("label", "level", "unit", "mean", "ci_low", "ci_high", "checkpoints", "values")
+        )
+        for s in summaries:
+            writer.writerow(
+                (s.label, s.level, s.unit, f"{s.mean:.6g}", f"{s.low:.6g}", f"{s.high:.6g}",
+                 len(s.values), ";".join(f"{v:.6g}" for v in s.values))
+            )  # fmt: skip
+    return path
 
 
 @dataclass(frozen=True)

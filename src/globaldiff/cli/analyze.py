@@ -77,7 +77,9 @@ def _parser() -> argparse.ArgumentParser:
         "speaker; each joint's pelvis-relative position error against the recording, by depth in "
         "the tree, with a 95%% t-interval over the checkpoints of one label (its seeds). Writes "
         "model_error_depth.csv, model_error_joints.csv and model_error_depth.png to --out, with the "
-        "reference of each window's last seed frame held still (a model that does not move). "
+        "reference of each window's last seed frame held still (a model that does not move), and "
+        "model_error_levels.csv: the same windows' error at each constraint level (joint "
+        "positions, virtual anchors, bone-pair cosines, global rotations). "
         "Trailing key=value arguments are globaldiff-eval overrides (paths.root_dir=, data=, ...).",
     )
     depth.add_argument(
@@ -103,10 +105,12 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
     from ..analysis.model_error import (
         HELD_SEED,
         depth_profiles,
-        generated_joint_errors,
-        held_seed_joint_errors,
+        generated_level_errors,
+        held_seed_level_errors,
+        level_summaries,
         plot_depth_profiles,
         write_depth_csv,
+        write_levels_csv,
     )
     from ..config import load_config
     from ..kinematics import Skeleton
@@ -125,7 +129,7 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
         )
         audio = instantiate(cfg.audio)
         datasets = {}
-        errors: dict[str, list[np.ndarray]] = {}
+        levels: dict[str, list] = {}
         for label, path in pairs:
             module = GlobalDiffModule.load_for_sampling(path, map_location="cpu").eval()
             kind = module.representation.kind
@@ -140,8 +144,8 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
                 datasets[kind] = Subset(windows, sorted(set(chosen.tolist())))
             loader = DataLoader(datasets[kind], batch_size=args.batch_size, shuffle=False)
             torch.manual_seed(args.seed)
-            errors.setdefault(label, []).append(
-                generated_joint_errors(module, loader, seed=args.seed)
+            levels.setdefault(label, []).append(
+                generated_level_errors(module, loader, seed=args.seed)
             )
             console.print(f"{label}: {path} ({kind}, {len(datasets[kind])} windows)")
     except (FileNotFoundError, KeyError, ValueError) as error:
@@ -151,14 +155,17 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
     kind, windows = next(iter(datasets.items()))
     from ..representation import MotionRepresentation
 
-    errors[HELD_SEED] = [
-        held_seed_joint_errors(
+    levels[HELD_SEED] = [
+        held_seed_level_errors(
             DataLoader(windows, batch_size=args.batch_size, shuffle=False),
             MotionRepresentation(kind),
             int(module.hparams.seed_frames),
         )
     ]
+    errors = {label: [run.joints_m for run in runs] for label, runs in levels.items()}
     profiles = depth_profiles(errors)
+    summaries = level_summaries(levels)
+    levels_path = write_levels_csv(summaries, args.out / "model_error_levels.csv")
     csv_path = write_depth_csv(profiles, args.out / "model_error_depth.csv")
     names = Skeleton.smplx().names
     depth_of = Skeleton.smplx().depth
@@ -183,7 +190,24 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
             ),
         )
     console.print(table)
-    console.print(f"wrote {csv_path} and {png_path}")
+    from ..analysis.model_error import LEVELS
+
+    scale = {"m": (100.0, "cm"), "L1": (1.0, "L1"), "deg": (1.0, "deg")}
+    table = Table(title="error at each constraint level (95% interval over checkpoints)")
+    table.add_column("label")
+    for _, name, unit in LEVELS:
+        table.add_column(f"{name} ({scale[unit][1]})", justify="right")
+    for label in levels:
+        cells = []
+        for _, name, unit in LEVELS:
+            summary = next(x for x in summaries if x.label == label and x.level == name)
+            factor = scale[unit][0]
+            cells.append(
+                f"{factor * summary.mean:.3g} [{factor * summary.low:.3g}, {factor * summary.high:.3g}]"
+            )
+        table.add_row(label, *cells)
+    console.print(table)
+    console.print(f"wrote {csv_path}, {levels_path} and {png_path}")
     return 0
 
 
