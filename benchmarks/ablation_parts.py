@@ -34,7 +34,10 @@ from globaldiff.utils.io import atomic_output
 
 PARTS = "{body: auto, hands: auto}"
 # What the report reads from a job besides its split's metrics.
-KEPT = ("task", "ablation", "ablation_label", "representation", "loss", "seed", "checkpoint")
+KEPT = (
+    "task", "ablation", "ablation_label", "representation", "loss", "seed", "checkpoint",
+    "machine", "code",  # the training job's; the scoring's are in its split's metrics
+)  # fmt: skip
 
 
 def score_job(result: dict, checkpoint: str, out: Path, split: str, overrides: list[str]) -> dict:

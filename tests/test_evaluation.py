@@ -81,6 +81,9 @@ def test_evaluate_writes_every_metric(tmp_path, checkpoints, capsys):
     written = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert set(written) >= EVAL_KEYS
     assert written["num_sequences"] == 4 and written["num_frames"] > 1000
+    # what measured it: the machine and the code (this checkout's commit)
+    assert written["machine"]["cpu"] and written["machine"]["torch_threads"] >= 1
+    assert set(written["code"]) == {"globaldiff", "git_commit", "git_dirty"}
     assert results["fgd"] == written["fgd"] and written["fgd"] >= 0
     assert 0 <= written["beat_align"] <= 1 and 0 <= written["gt_beat_align"] <= 1
     assert written["mean_pose_diversity"] == pytest.approx(

@@ -325,6 +325,9 @@ def test_report_aggregates_a_real_tiny_multirun(tiny_multirun):
         json.loads(p.read_text())["evaluator"] for p in tiny_multirun.rglob("results.json")
     }
     assert len(evaluators) == 1  # every job scored by the same frozen evaluator
+    for path in tiny_multirun.rglob("results.json"):  # which machine and code made each row
+        result = json.loads(path.read_text())
+        assert result["machine"]["cpu"] and "git_commit" in result["code"]
 
 
 # --- uncertainty and significance: hand-made results.json files in the new format ---

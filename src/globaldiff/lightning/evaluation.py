@@ -166,8 +166,13 @@ class GeneratorScorer:
         return evaluation.compute(intervals=intervals)
 
     def provenance(self) -> dict[str, Any]:
-        """What the numbers were measured with, for ``results.json`` and ``metrics.json``."""
+        """What the numbers were measured with, for ``results.json`` and ``metrics.json``: the
+        evaluators and protocol, and the machine and code (:mod:`globaldiff.utils.machine`)."""
+        from ..utils.machine import code_version, machine_info
+
         return {
+            "machine": machine_info(),
+            "code": code_version(),
             "evaluator_validation": getattr(self.evaluator, "validation_summary", None),
             "fgd_evaluator": evaluator_description(self.evaluator),
             "part_evaluators": dict(self.settings.part_evaluators),

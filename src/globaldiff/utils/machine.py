@@ -1,16 +1,20 @@
-"""The machine a figure was measured on: CPU model, the threads torch uses, its vector unit.
+"""The machine a figure was measured on (CPU model, the threads torch uses, its vector unit) and
+the code that measured it (the package version and, from a git checkout, its commit).
 
 Wall times on these machines differ by 2-3x between CPUs, so every benchmark, ruler and results
-file records this next to its times.
+file records this next to its times; a results file also names the commit it was made with, so a
+table can say which code trained and scored each row.
 """
 
 from __future__ import annotations
 
 import os
 import platform
+import subprocess
+from functools import lru_cache
 from pathlib import Path
 
-__all__ = ["cpu_model", "describe_machine", "machine_info"]
+__all__ = ["code_version", "cpu_model", "describe_machine", "machine_info"]
 
 
 def cpu_model() -> str:
@@ -50,3 +54,37 @@ def describe_machine() -> str:
     if "cuda_device" in info:
         line += f", {info['cuda_device']}"
     return f"{line}, torch {info['torch']}"
+
+
+def _git(folder: Path, *args: str) -> str | None:
+    try:
+        done = subprocess.run(
+            ["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):  # no git, or it hung
+        return None
+    return done.stdout.strip() if done.returncode == 0 else None
+
+
+@lru_cache(maxsize=1)
+def code_version() -> dict[str, object]:
+    """``{"globaldiff": version, "git_commit": sha | None, "git_dirty": bool | None}``.
+
+    The commit is that of the git checkout the imported package lives in (an editable install or
+    ``PYTHONPATH=<worktree>/src``), and only where the package's own files are tracked there: an
+    installed wheel has none, even inside a virtual environment that sits in some repository.
+    ``git_dirty``: whether tracked files differ from that commit (untracked files are ignored).
+    """
+    from importlib import metadata
+
+    package = Path(__file__).resolve().parents[1]
+    try:
+        version = metadata.version("globaldiff")
+    except metadata.PackageNotFoundError:
+        version = None
+    commit = dirty = None
+    if _git(package, "ls-files", "--error-unmatch", "__init__.py") is not None:
+        commit = _git(package, "rev-parse", "HEAD")
+        status = _git(package, "status", "--porcelain", "--untracked-files=no")
+        dirty = None if status is None else bool(status)
+    return {"globaldiff": version, "git_commit": commit, "git_dirty": dirty}
