@@ -209,20 +209,16 @@ class LevelSummary:
 
 
 def level_summaries(errors: Mapping[str, Sequence[LevelErrors]]) -> list[LevelSummary]:
-    """Per label and level, the mean over the label's checkpoints with a 95% t-interval."""
-    from scipy import stats
+    """Per label and level, the mean over the label's checkpoints with a 95% t-interval (the
+    report's :func:`~globaldiff.report.summarize`, as the ablation table's cells)."""
+    from ..report import summarize
 
     summaries = []
     for label, runs in errors.items():
         for field, name, unit in LEVELS:
-            values = np.array([run.level(field) for run in runs], dtype=float)
-            mean, half = float(values.mean()), 0.0
-            if len(values) > 1:
-                n = len(values)
-                half = float(stats.t.ppf(0.975, n - 1) * values.std(ddof=1) / np.sqrt(n))
-            summaries.append(
-                LevelSummary(label, name, unit, mean, mean - half, mean + half, tuple(values))
-            )
+            stats = summarize([run.level(field) for run in runs])
+            low, high = stats.interval if stats.n > 1 else (stats.mean, stats.mean)
+            summaries.append(LevelSummary(label, name, unit, stats.mean, low, high, stats.values))
     return summaries
 
 

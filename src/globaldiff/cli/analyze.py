@@ -104,6 +104,7 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
 
     from ..analysis.model_error import (
         HELD_SEED,
+        LEVELS,
         depth_profiles,
         generated_level_errors,
         held_seed_level_errors,
@@ -190,9 +191,8 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
             ),
         )
     console.print(table)
-    from ..analysis.model_error import LEVELS
-
     scale = {"m": (100.0, "cm"), "L1": (1.0, "L1"), "deg": (1.0, "deg")}
+    by_key = {(x.label, x.level): x for x in summaries}
     table = Table(title="error at each constraint level (95% interval over checkpoints)")
     table.add_column("label")
     for _, name, unit in LEVELS:
@@ -200,7 +200,7 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
     for label in levels:
         cells = []
         for _, name, unit in LEVELS:
-            summary = next(x for x in summaries if x.label == label and x.level == name)
+            summary = by_key[label, name]
             factor = scale[unit][0]
             cells.append(
                 f"{factor * summary.mean:.3g} [{factor * summary.low:.3g}, {factor * summary.high:.3g}]"
