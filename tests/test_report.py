@@ -22,6 +22,7 @@ from globaldiff.report import (
     difference,
     format_difference,
     format_markdown,
+    holm_adjust,
     plot_caption,
     step_effects,
     summarize,
@@ -567,9 +568,26 @@ def test_step_effects_are_welch_intervals_of_the_difference(seeded):
         (b, a) for a, b in itertools.pairwise(order)
     ]
     np.testing.assert_allclose(
-        [float(lines[0][f"fgd_{s}"]) for s in ("delta", "lo", "hi", "p")],
-        [fgd.delta, fgd.lo, fgd.hi, fgd.p_value],
+        [float(lines[0][f"fgd_{s}"]) for s in ("delta", "lo", "hi", "p", "p_holm")],
+        [fgd.delta, fgd.lo, fgd.hi, fgd.p_value, fgd.p_holm],
     )
+    # Holm over the whole section: every tested step and metric is one family
+    tested = [d for step in steps for d in step["differences"].values() if d.p_value is not None]
+    assert len(tested) == len(steps) * 6
+    np.testing.assert_allclose(
+        [d.p_holm for d in tested], holm_adjust([d.p_value for d in tested]), rtol=1e-12
+    )
+    assert all(d.p_value <= d.p_holm <= 1 for d in tested)
+    assert f"Holm {fgd.p_holm:.2g}" in format_difference(fgd) and "Holm's step-down" in section
+
+
+def test_holm_adjust_by_hand():
+    """Holm (1979) on four p-values: sorted 0.005, 0.01, 0.03, 0.04 -> x4, x3, x2, x1, each
+    at least the one before it, capped at 1."""
+    np.testing.assert_allclose(holm_adjust([0.01, 0.04, 0.03, 0.005]), [0.03, 0.06, 0.06, 0.02])
+    np.testing.assert_allclose(holm_adjust([0.5, 0.3]), [0.6, 0.6])
+    np.testing.assert_allclose(holm_adjust([0.04]), [0.04])
+    assert holm_adjust([]) == []
 
 
 def test_a_step_from_one_seed_has_no_interval():

@@ -16,8 +16,9 @@ marked (see :data:`LEGEND` and :func:`compare_stats`)::
     #  "steps_csv": .../ablation_steps.csv}
 
 Each ablation step (a model row against the row above it) is also given as the difference of the
-means with its 95% Welch interval and p (:func:`step_effects`): the table's marks say whether a
-step is significant, the steps say by how much it moved each metric.
+means with its 95% Welch interval and p, and that p Holm-adjusted over all the steps and metrics
+(:func:`step_effects`): the table's marks say whether a step is significant, the steps say by how
+much it moved each metric and whether that survives the number of tests read together.
 
 or from the shell ``globaldiff-report outputs/multirun/2026-12-13_10-00-00 [--split val]``.
 
@@ -37,7 +38,7 @@ import textwrap
 import warnings
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -114,7 +115,7 @@ CSV_STATS = (
     "mean", "std", "n", "half_width", "lo", "hi", "interval", "boot_half_width",
     "p_prev", "sig_prev", "p_best", "sig_best",
 )  # fmt: skip
-DIFF_STATS = ("delta", "lo", "hi", "p")  # per metric in ablation_steps.csv
+DIFF_STATS = ("delta", "lo", "hi", "p", "p_holm")  # per metric in ablation_steps.csv
 LEGEND_LINES = (
     "cells: mean ± half-width of the 95% confidence interval of the mean across seeds, "
     "h = t(0.975, n-1) · s / √n (Student t; s the sample standard deviation, ddof=1; n seeds). "
@@ -148,7 +149,11 @@ STEPS_LEGEND = (
     "the row means (the row minus the row above) with the 95% confidence interval of that "
     "difference from Welch's t-test (unequal variances, Welch-Satterthwaite degrees of freedom: "
     "`scipy.stats.ttest_ind(a, b, equal_var=False).confidence_interval(0.95)`) and its two-sided "
-    "p; the difference is significant at 0.05 when the interval excludes 0. For the jitter "
+    "p; the difference is significant at 0.05 when the interval excludes 0. `Holm`: that p "
+    "adjusted by Holm's step-down method over every p of this section (all steps and metrics "
+    "together), so that the chance of any false positive among them is at most 0.05 where "
+    "Holm < 0.05: with many steps and metrics, some unadjusted p < 0.05 are expected by chance "
+    "alone. For the jitter "
     "columns this is the change of the value itself (the table's marks test the distance to the "
     "ground truth's). `-`: a row has one seed, or no value."
 )
@@ -227,12 +232,14 @@ class Difference:
     """One metric's change between two rows (:func:`difference`): ``delta`` = mean of the row
     minus mean of the other, ``(lo, hi)`` the 95% Welch confidence interval of ``delta`` and
     ``p_value`` Welch's two-sided p; the last three are ``None`` when a row has one seed (or the
-    test is undefined)."""
+    test is undefined). ``p_holm`` is ``p_value`` adjusted for the other tests it is read with
+    (:func:`holm_adjust`; :func:`step_effects` sets it over all its steps and metrics)."""
 
     delta: float
     lo: float | None = None
     hi: float | None = None
     p_value: float | None = None
+    p_holm: float | None = None
 
 
 def _natural_key(path: Path) -> list[Any]:
@@ -615,13 +622,29 @@ def difference(a: MetricStats | None, b: MetricStats | None) -> Difference | Non
     return Difference(delta, float(lo), float(hi), float(result.pvalue))
 
 
+def holm_adjust(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjustment of ``m`` p-values (Holm 1979), in their given order: the
+    ``i``-th smallest becomes ``max_{j <= i} min(1, (m - j + 1) p_(j))``. Rejecting where the
+    adjusted p < alpha bounds the family-wise error rate at alpha under any dependence between
+    the tests (the metrics of one model are strongly correlated)."""
+    order = sorted(range(len(p_values)), key=lambda i: p_values[i])
+    adjusted = [0.0] * len(p_values)
+    running = 0.0
+    for rank, index in enumerate(order):
+        running = max(running, min(1.0, (len(p_values) - rank) * p_values[index]))
+        adjusted[index] = running
+    return adjusted
+
+
 def step_effects(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The ablation's steps: every model row of :func:`aggregate`'s ``rows`` after the first
     against the model row above it, ``{"method": str, "previous": str, "differences": {metric:
-    Difference | None}}`` for the table's metrics (:func:`table_metrics`), in row order."""
+    Difference | None}}`` for the table's metrics (:func:`table_metrics`), in row order. Each
+    p is also given Holm-adjusted over every p of the steps (``Difference.p_holm``): the steps
+    are read as one family, all rows and metrics at once."""
     metrics = table_metrics(rows)
     models = [row for row in rows if row["kind"] == "model"]
-    return [
+    steps = [
         {
             "method": row["method"],
             "previous": previous["method"],
@@ -631,18 +654,30 @@ def step_effects(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         }
         for previous, row in pairwise(models)
     ]
+    tested = [
+        (step["differences"], key)
+        for step in steps
+        for key, diff in step["differences"].items()
+        if diff is not None and diff.p_value is not None
+    ]
+    adjusted = holm_adjust([differences[key].p_value for differences, key in tested])
+    for (differences, key), p_holm in zip(tested, adjusted, strict=True):
+        differences[key] = replace(differences[key], p_holm=p_holm)
+    return steps
 
 
 def format_difference(diff: Difference | None) -> str:
-    """``"-12.34 [-40.1, 15.5] p=0.31"`` (4 significant digits, p to 2), ``"-12.34"`` without an
-    interval, ``"-"`` without a value."""
+    """``"-12.34 [-40.1, 15.5] p=0.31 Holm 1"`` (4 significant digits, p to 2; ``Holm`` where
+    the p is adjusted), ``"-12.34"`` without an interval, ``"-"`` without a value."""
     if diff is None:
         return "-"
     text = f"{diff.delta:+.4g}"
     if diff.lo is None or diff.hi is None:
         return text
     text += f" [{diff.lo:+.4g}, {diff.hi:+.4g}]"
-    return text + (f" p={diff.p_value:.2g}" if diff.p_value is not None else "")
+    if diff.p_value is not None:
+        text += f" p={diff.p_value:.2g}"
+    return text + (f" Holm {diff.p_holm:.2g}" if diff.p_holm is not None else "")
 
 
 def format_steps_markdown(rows: Sequence[dict[str, Any]]) -> str:
@@ -665,7 +700,8 @@ def format_steps_markdown(rows: Sequence[dict[str, Any]]) -> str:
 
 def write_steps_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     """:func:`step_effects` as CSV: ``method, previous`` then per metric ``<key>_delta``,
-    ``<key>_lo``, ``<key>_hi``, ``<key>_p`` (empty where undefined); written atomically."""
+    ``<key>_lo``, ``<key>_hi``, ``<key>_p``, ``<key>_p_holm`` (empty where undefined); written
+    atomically."""
     path = Path(path)
     metrics = table_metrics(rows)
     with atomic_output(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as handle:
@@ -678,7 +714,9 @@ def write_steps_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
             for key, _, _ in metrics:
                 diff = step["differences"][key]
                 values = (
-                    (None,) * 4 if diff is None else (diff.delta, diff.lo, diff.hi, diff.p_value)
+                    (None,) * len(DIFF_STATS)
+                    if diff is None
+                    else (diff.delta, diff.lo, diff.hi, diff.p_value, diff.p_holm)
                 )
                 cells += [_number(v) for v in values]
             writer.writerow(cells)
