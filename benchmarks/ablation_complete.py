@@ -16,11 +16,12 @@ keeps main free to move.
 ``score`` works on the finished sweeps:
 1. per-part FGD of every job at ``checkpoints/last.ckpt`` (``ablation_parts.py``: the body and hand
    evaluators; it also checks the job's own all-joint FGD), into ``OUT/parts/<sweep>``;
-2. the table with intervals over seeds and Welch tests against the previous row and the best
-   (``globaldiff-report OUT/parts --out OUT``: ``ablation.{md,csv,png}``);
+2. the table with intervals over seeds and Welch tests against the previous row and the best,
+   and each step's change with its interval and Holm-adjusted p (``globaldiff-report OUT/parts
+   --out OUT``: ``ablation.{md,csv,png}``, ``ablation_steps.csv``);
 3. the validation curves of each sweep (``ablation_curves.py``: ``OUT/curves_<sweep>.{csv,png}``);
-4. the position error by depth of every checkpoint of every row (``globaldiff-analyze
-   model-error-depth``, 64 test windows: ``OUT/depth/``);
+4. the position error by depth, and the error at each constraint level, of every checkpoint of
+   every row (``globaldiff-analyze model-error-depth``, 64 test windows: ``OUT/depth/``);
 5. Figure 6: seed 0 of each row on the test recording ``2_bruno_0_5_5`` from its true seed frames
    (``globaldiff-generate``, then ``globaldiff-analyze fingertip-trajectory``: ``OUT/fig6.png``).
 
