@@ -11,13 +11,17 @@ import torch
 from scipy import stats
 
 from globaldiff.analysis.model_error import (
+    HELD_SEED,
     LEVELS,
+    LevelErrors,
     depth_profiles,
+    level_steps,
     level_summaries,
     motion_level_errors,
 )
 from globaldiff.cli.train import train
 from globaldiff.kinematics import Skeleton
+from globaldiff.report import holm_adjust
 from globaldiff.representation import MotionRepresentation
 
 from ..configs import FAST, compose_config
@@ -127,6 +131,52 @@ def test_level_summaries_mean_and_t_interval_over_checkpoints():
     assert rotation.unit == "deg"
 
 
+def _level_errors(joint_m: float, anchor_m: float, cosine: float, degrees: float) -> LevelErrors:
+    return LevelErrors(np.full(55, joint_m), anchor_m, cosine, degrees)
+
+
+def test_level_steps_are_welch_intervals_holm_adjusted():
+    """Each label against the one above, in the given order, at every level: the difference of
+    the checkpoints' means, Welch's interval and p, Holm over all steps and levels; the held
+    seed is no step, and a one-checkpoint label gives the difference alone."""
+    errors = {
+        "local": [_level_errors(0.066, 0.067, 0.077, 14.9), _level_errors(0.065, 0.066, 0.078, 15.2),
+                  _level_errors(0.067, 0.068, 0.076, 14.6)],
+        "global + L_j": [_level_errors(0.058, 0.059, 0.082, 12.9),
+                         _level_errors(0.057, 0.058, 0.083, 13.1),
+                         _level_errors(0.059, 0.060, 0.081, 12.7)],
+        "global + L_j + L_s": [_level_errors(0.058, 0.059, 0.078, 12.4),
+                               _level_errors(0.057, 0.058, 0.075, 12.1),
+                               _level_errors(0.059, 0.060, 0.077, 12.7)],
+        "one seed": [_level_errors(0.06, 0.061, 0.08, 13.0)],
+        HELD_SEED: [_level_errors(0.069, 0.070, 0.084, 12.7)],
+    }  # fmt: skip
+    steps = level_steps(level_summaries(errors))
+    pairs = [("global + L_j", "local"), ("global + L_j + L_s", "global + L_j"),
+             ("one seed", "global + L_j + L_s")]  # fmt: skip
+    assert [(s.label, s.previous) for s in steps] == [p for p in pairs for _ in LEVELS]
+    assert [s.level for s in steps[:4]] == [name for _, name, _ in LEVELS]
+    tested = [s for s in steps if s.p is not None]
+    assert len(tested) == 8  # the one-seed step has no test
+    for step in tested:
+        field = next(f for f, name, _ in LEVELS if name == step.level)
+        a = [run.level(field) for run in errors[step.label]]
+        b = [run.level(field) for run in errors[step.previous]]
+        result = stats.ttest_ind(a, b, equal_var=False)
+        np.testing.assert_allclose(step.delta, np.mean(a) - np.mean(b), atol=1e-12)
+        np.testing.assert_allclose(
+            [step.low, step.high, step.p], [*result.confidence_interval(0.95), result.pvalue]
+        )
+    np.testing.assert_allclose([s.p_holm for s in tested], holm_adjust([s.p for s in tested]))
+    cosine = next(
+        s for s in steps if s.label == "global + L_j + L_s" and s.level == "bone-pair cosine"
+    )
+    assert cosine.high < 0  # L_s lowered its own level's error here, beyond the interval
+    single = [s for s in steps if s.label == "one seed"]
+    assert all(s.low is None and s.p is None and s.p_holm is None for s in single)
+    np.testing.assert_allclose(single[-1].delta, 13.0 - np.mean([12.4, 12.1, 12.7]))
+
+
 @pytest.fixture(scope="module")
 def generators(tmp_path_factory):
     root = tmp_path_factory.mktemp("model_error")
@@ -174,6 +224,13 @@ def test_the_command_writes_depth_profiles(generators, tmp_path):
     np.testing.assert_allclose(
         float(levels[("local", "joint position")]["mean"]), np.mean(joints), rtol=1e-4
     )
+    with open(out / "model_error_level_steps.csv") as handle:
+        level_steps_rows = list(csv.DictReader(handle))
+    # one step (global against local) at each level; local has one checkpoint: no interval
+    assert [(r["label"], r["previous"], r["level"]) for r in level_steps_rows] == [
+        ("global", "local", name) for name in names
+    ]
+    assert all(r["ci_low"] == "" and r["p"] == "" and r["delta"] != "" for r in level_steps_rows)
 
 
 def test_a_missing_checkpoint_is_one_clear_error(tmp_path, capsys):

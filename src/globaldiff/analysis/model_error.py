@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -35,16 +36,19 @@ __all__ = [
     "LEVELS",
     "DepthProfile",
     "LevelErrors",
+    "LevelStep",
     "LevelSummary",
     "depth_profiles",
     "generated_joint_errors",
     "generated_level_errors",
     "held_seed_joint_errors",
     "held_seed_level_errors",
+    "level_steps",
     "level_summaries",
     "motion_level_errors",
     "plot_depth_profiles",
     "write_depth_csv",
+    "write_level_steps_csv",
     "write_levels_csv",
 ]
 
@@ -235,6 +239,73 @@ def write_levels_csv(summaries: Sequence[LevelSummary], path: str | Path) -> Pat
             writer.writerow(
                 (s.label, s.level, s.unit, f"{s.mean:.6g}", f"{s.low:.6g}", f"{s.high:.6g}",
                  len(s.values), ";".join(f"{v:.6g}" for v in s.values))
+            )  # fmt: skip
+    return path
+
+
+@dataclass(frozen=True)
+class LevelStep:
+    """One level's change from the label above (:func:`level_steps`): ``delta`` = the label's
+    mean minus the previous label's, ``(low, high)`` the 95% Welch interval of ``delta``, ``p``
+    Welch's two-sided p and ``p_holm`` that p Holm-adjusted over every step and level (the
+    interval and both p are ``None`` where either label has one checkpoint)."""
+
+    label: str
+    previous: str
+    level: str
+    unit: str
+    delta: float
+    low: float | None
+    high: float | None
+    p: float | None
+    p_holm: float | None
+
+
+def level_steps(summaries: Sequence[LevelSummary]) -> list[LevelStep]:
+    """Each label against the label above it, in the order the labels were given (the held seed
+    left out), at every level: the ablation report's step statistics
+    (:func:`~globaldiff.report.difference`: Welch's interval and p over the checkpoints' values)
+    and its Holm adjustment over all the steps and levels together
+    (:func:`~globaldiff.report.holm_adjust`), so that a term's effect at its own level reads as
+    the table's steps do."""
+    from ..report import difference, holm_adjust, summarize
+
+    labels = list(dict.fromkeys(s.label for s in summaries if s.label != HELD_SEED))
+    by_key = {(s.label, s.level): s for s in summaries}
+    steps = []
+    for previous, label in pairwise(labels):
+        for _, name, unit in LEVELS:
+            diff = difference(
+                summarize(list(by_key[label, name].values)),
+                summarize(list(by_key[previous, name].values)),
+            )
+            steps.append(
+                LevelStep(label, previous, name, unit, diff.delta, diff.lo, diff.hi,
+                          diff.p_value, None)
+            )  # fmt: skip
+    tested = [i for i, step in enumerate(steps) if step.p is not None]
+    for i, p_holm in zip(tested, holm_adjust([steps[i].p for i in tested]), strict=True):
+        steps[i] = replace(steps[i], p_holm=p_holm)
+    return steps
+
+
+def write_level_steps_csv(steps: Sequence[LevelStep], path: str | Path) -> Path:
+    """``label, previous, level, unit, delta, ci_low, ci_high, p, p_holm`` (empty where
+    undefined), one line per step and level; written atomically."""
+    path = Path(path)
+
+    def number(value: float | None) -> str:
+        return "" if value is None else f"{value:.6g}"
+
+    with atomic_output(path) as tmp, tmp.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(
+            ("label", "previous", "level", "unit", "delta", "ci_low", "ci_high", "p", "p_holm")
+        )
+        for step in steps:
+            writer.writerow(
+                (step.label, step.previous, step.level, step.unit,
+                 *map(number, (step.delta, step.low, step.high, step.p, step.p_holm)))
             )  # fmt: skip
     return path
 

@@ -79,7 +79,9 @@ def _parser() -> argparse.ArgumentParser:
         "model_error_depth.csv, model_error_joints.csv and model_error_depth.png to --out, with the "
         "reference of each window's last seed frame held still (a model that does not move), and "
         "model_error_levels.csv: the same windows' error at each constraint level (joint "
-        "positions, virtual anchors, bone-pair cosines, global rotations). "
+        "positions, virtual anchors, bone-pair cosines, global rotations), and "
+        "model_error_level_steps.csv: each label's change at each level from the label before it "
+        "(given order; Welch's 95%% interval and p over checkpoints, Holm-adjusted). "
         "Trailing key=value arguments are globaldiff-eval overrides (paths.root_dir=, data=, ...).",
     )
     depth.add_argument(
@@ -108,9 +110,11 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
         depth_profiles,
         generated_level_errors,
         held_seed_level_errors,
+        level_steps,
         level_summaries,
         plot_depth_profiles,
         write_depth_csv,
+        write_level_steps_csv,
         write_levels_csv,
     )
     from ..config import load_config
@@ -167,6 +171,8 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
     profiles = depth_profiles(errors)
     summaries = level_summaries(levels)
     levels_path = write_levels_csv(summaries, args.out / "model_error_levels.csv")
+    steps = level_steps(summaries)
+    steps_path = write_level_steps_csv(steps, args.out / "model_error_level_steps.csv")
     csv_path = write_depth_csv(profiles, args.out / "model_error_depth.csv")
     names = Skeleton.smplx().names
     depth_of = Skeleton.smplx().depth
@@ -207,7 +213,25 @@ def _model_error_depth(args: argparse.Namespace, console) -> int:
             )
         table.add_row(label, *cells)
     console.print(table)
-    console.print(f"wrote {csv_path}, {levels_path} and {png_path}")
+    if steps:
+        table = Table(
+            title="change at each level from the label above (95% Welch interval, p, Holm)"
+        )
+        table.add_column("step")
+        for _, name, unit in LEVELS:
+            table.add_column(f"{name} ({scale[unit][1]})", justify="right")
+        for label, previous in dict.fromkeys((s.label, s.previous) for s in steps):
+            cells = []
+            for step in (s for s in steps if (s.label, s.previous) == (label, previous)):
+                factor = scale[step.unit][0]
+                cell = f"{factor * step.delta:+.3g}"
+                if step.low is not None:
+                    cell += f" [{factor * step.low:+.3g}, {factor * step.high:+.3g}]"
+                    cell += f" p={step.p:.2g} Holm {step.p_holm:.2g}"
+                cells.append(cell)
+            table.add_row(f"{label} vs {previous}", *cells)
+        console.print(table)
+    console.print(f"wrote {csv_path}, {levels_path}, {steps_path} and {png_path}")
     return 0
 
 
