@@ -23,6 +23,7 @@ from globaldiff.utils.io import atomic_output
 
 KEYS = ("val/loss", "val/loss_simple", "val/loss_face")
 ZOOM_FROM = 200  # the plot's y range covers the curves from this step on
+PANELS_PER_ROW = 3
 
 
 def read_curve(metrics_csv: Path) -> dict[str, list[tuple[int, float]]]:
@@ -88,8 +89,13 @@ def plot(jobs, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     labels = list(dict.fromkeys(label for label, _, _ in jobs))
-    fig, axes = plt.subplots(1, len(labels), figsize=(5 * len(labels), 3.6), squeeze=False)
-    for ax, label in zip(axes[0], labels, strict=True):
+    # At most three panels a row, so that six rows stay readable on a page.
+    columns = min(len(labels), PANELS_PER_ROW)
+    rows = -(-len(labels) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(5 * columns, 3.6 * rows), squeeze=False)
+    for ax in axes.flat[len(labels) :]:
+        ax.set_visible(False)
+    for ax, label in zip(axes.flat, labels, strict=False):
         for _, seed, curves in (job for job in jobs if job[0] == label):
             steps, values = zip(*curves["val/loss"], strict=True)
             (line,) = ax.plot(steps, values, label=f"seed {seed}", linewidth=1.2)
@@ -105,7 +111,7 @@ def plot(jobs, path: Path) -> None:
         ]
         if later:
             ax.set_ylim(0.97 * min(later), 1.03 * max(later))
-        ax.set_title(f"{label}: val/loss (its own objective)")
+        ax.set_title(f"{label}: val/loss (its own objective)", fontsize=10)
         ax.set_xlabel("training step")
         ax.grid(alpha=0.3)
         ax.legend(title="dot: lowest", fontsize=8)
