@@ -19,11 +19,14 @@ keeps main free to move.
 2. the table with intervals over seeds and Welch tests against the previous row and the best,
    and each step's change with its interval and Holm-adjusted p (``globaldiff-report OUT/parts
    --out OUT``: ``ablation.{md,csv,png}``, ``ablation_steps.csv``);
-3. the validation curves of each sweep (``ablation_curves.py``: ``OUT/curves_<sweep>.{csv,png}``);
+3. the validation curves of every job, all rows in one figure (``ablation_curves.py``:
+   ``OUT/curves.{csv,png}``);
 4. the position error by depth, and the error at each constraint level, of every checkpoint of
    every row (``globaldiff-analyze model-error-depth``, 64 test windows: ``OUT/depth/``);
-5. Figure 6: seed 0 of each row on the test recording ``2_bruno_0_5_5`` from its true seed frames
-   (``globaldiff-generate``, then ``globaldiff-analyze fingertip-trajectory``: ``OUT/fig6.png``).
+5. Figure 6: every job generates the test recording ``2_bruno_0_5_5`` from its true seed frames
+   (``globaldiff-generate``, ``OUT/fig6/``); ``globaldiff-analyze fingertip-trajectory`` draws
+   seed 0 of each row (``OUT/fig6.png``) and writes every job's mean fingertip acceleration
+   (``OUT/fig6_accelerations.csv``).
 
 ``--dry-run`` prints the commands without running them. Each command's own output goes to the
 console; a failure stops the run with its exit status.
@@ -121,10 +124,8 @@ def score(out: Path, dry_run: bool) -> None:
         _run([python, str(BENCHMARKS / "ablation_parts.py"), str(multirun / name),
               "--checkpoint", "last", "--out", str(out / "parts" / name)], dry_run)  # fmt: skip
     _run(["globaldiff-report", str(out / "parts"), "--out", str(out)], dry_run)
-    for name in SWEEPS:
-        curves = out / f"curves_{name}"
-        _run([python, str(BENCHMARKS / "ablation_curves.py"), str(multirun / name),
-              "--out", f"{curves}.csv", "--plot", f"{curves}.png"], dry_run)  # fmt: skip
+    _run([python, str(BENCHMARKS / "ablation_curves.py"), *(str(multirun / n) for n in SWEEPS),
+          "--out", str(out / "curves.csv"), "--plot", str(out / "curves.png")], dry_run)  # fmt: skip
     jobs = finished_jobs(multirun)
     depth = ["globaldiff-analyze", "model-error-depth"]
     for label, _, job in jobs:
@@ -132,21 +133,28 @@ def score(out: Path, dry_run: bool) -> None:
     _run([*depth, "--out", str(out / "depth"), "--windows", "64", f"paths.root_dir={root}"],
          dry_run)  # fmt: skip
     corpus = _corpus(root)
-    figure = ["globaldiff-analyze", "fingertip-trajectory",
-              "--motion", f"ground truth={corpus / 'smplxflame_30' / f'{FIGURE_RECORDING}.npz'}"]  # fmt: skip
+    truth = corpus / "smplxflame_30" / f"{FIGURE_RECORDING}.npz"
+    figure = [f"ground truth={truth}"]
+    every_seed = [f"ground truth={truth}"]
     for label, seed, job in jobs:
-        if seed != 0:
-            continue
-        generated = out / "fig6" / _slug(label)
+        generated = out / "fig6" / f"{_slug(label)}_seed{seed}"
         _run(["globaldiff-generate", f"ckpt_path={job / 'checkpoints' / 'last.ckpt'}",
               f"audio={corpus / 'wave16k' / f'{FIGURE_RECORDING}.wav'}",
-              f"speaker={FIGURE_SPEAKER}",
-              f"seed_npz={corpus / 'smplxflame_30' / f'{FIGURE_RECORDING}.npz'}",
+              f"speaker={FIGURE_SPEAKER}", f"seed_npz={truth}",
               "render=false", "precision=32", f"out_dir={generated}"], dry_run)  # fmt: skip
-        figure += ["--motion", f"{label}={generated / f'{FIGURE_RECORDING}.npz'}"]
-    _run([*figure, "--rest-joints", str(corpus / "rest_joint_position_by_speaker.npz"),
-          "--speaker", str(FIGURE_SPEAKER), "--start", "8", "--out", str(out / "fig6.png")],
-         dry_run)  # fmt: skip
+        motion = generated / f"{FIGURE_RECORDING}.npz"
+        every_seed.append(f"{label} seed {seed}={motion}")
+        if seed == 0:
+            figure.append(f"{label}={motion}")
+    tip = ["globaldiff-analyze", "fingertip-trajectory",
+           "--rest-joints", str(corpus / "rest_joint_position_by_speaker.npz"),
+           "--speaker", str(FIGURE_SPEAKER), "--start", "8"]  # fmt: skip
+    _run([*tip, *_motions(figure), "--out", str(out / "fig6.png")], dry_run)
+    _run([*tip, *_motions(every_seed), "--csv", str(out / "fig6_accelerations.csv")], dry_run)
+
+
+def _motions(labelled: list[str]) -> list[str]:
+    return [word for motion in labelled for word in ("--motion", motion)]
 
 
 def main(argv: list[str] | None = None) -> int:

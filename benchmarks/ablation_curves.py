@@ -5,8 +5,9 @@ would score).
     python benchmarks/ablation_curves.py outputs/multirun/ablation_synthetic \
         --out docs/results/ablation_synthetic_curves.csv --plot docs/results/ablation_synthetic_curves.png
 
-Reads every finished job's ``results.json`` (its row label and seed, ``globaldiff.report``) and
-``metrics.csv`` (Lightning's CSV logger, continued across resumes). Each row is plotted against
+Several sweep folders are read together, their rows in the paper's order. Reads every finished
+job's ``results.json`` (its row label and seed, ``globaldiff.report``) and ``metrics.csv``
+(Lightning's CSV logger, continued across resumes). Each row is plotted against
 its own objective, so curves compare a row's seeds and its training length, not rows with each
 other (the rows' losses have different terms and, local against global, different targets).
 """
@@ -42,13 +43,19 @@ def read_curve(metrics_csv: Path) -> dict[str, list[tuple[int, float]]]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("multirun", type=Path)
+    parser.add_argument(
+        "multirun", type=Path, nargs="+", help="sweep folders (or folders of sweeps), read together"
+    )
     parser.add_argument(
         "--out", type=Path, required=True, help="CSV: label, seed, step, key, value"
     )
     parser.add_argument("--plot", type=Path, default=None)
     args = parser.parse_args(argv)
-    results, missing = collect_results(args.multirun)
+    results, missing = [], []
+    for folder in args.multirun:
+        found, unfinished = collect_results(folder)
+        results += found
+        missing += unfinished
     if missing:
         print(f"not finished (left out): {', '.join(str(m) for m in missing)}")
     jobs = []

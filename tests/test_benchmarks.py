@@ -179,11 +179,14 @@ def test_ablation_parts_rescores_a_sweep_with_part_evaluators(tiny_multirun, tmp
 
 def test_ablation_curves_finds_each_seeds_lowest_validation_step(tmp_path, capsys):
     """benchmarks/ablation_curves.py: one curve per job from its metrics.csv, the row label and
-    seed from its results.json, the lowest val/loss and its step printed, a CSV and a plot."""
+    seed from its results.json, the lowest val/loss and its step printed, a CSV and a plot; two
+    sweep folders are read together, global's listed first and local's row still first."""
     bench = _benchmark("ablation_curves")
-    sweep = tmp_path / "sweep"
-    for job, (representation, seed, lowest) in enumerate([("local", 0, 200), ("global", 1, 300)]):
-        folder = sweep / str(job)
+    sweeps = [tmp_path / "sweep_global", tmp_path / "sweep_local"]
+    for sweep, (representation, seed, lowest) in zip(
+        sweeps, [("global", 1, 300), ("local", 0, 200)], strict=True
+    ):
+        folder = sweep / "0"
         folder.mkdir(parents=True)
         result = {"representation": representation, "seed": seed, "splits": {"test": {}}}
         (folder / "results.json").write_text(json.dumps(result))
@@ -193,8 +196,9 @@ def test_ablation_curves_finds_each_seeds_lowest_validation_step(tmp_path, capsy
             lines.append(f"0,{step},,{1.0 + abs(step - lowest) / 1000},0.5")
         (folder / "metrics.csv").write_text("\n".join(lines) + "\n")
     out, plot = tmp_path / "curves.csv", tmp_path / "curves.png"
-    assert bench.main([str(sweep), "--out", str(out), "--plot", str(plot)]) == 0
+    assert bench.main([*map(str, sweeps), "--out", str(out), "--plot", str(plot)]) == 0
     printed = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in printed[1:3]] == ["local", "global"]
     local = next(line.split() for line in printed if line.startswith("local"))
     assert local[1:4] == ["0", "1.0000", "200"] and local[-1] == "500"
     assert next(line for line in printed if line.startswith("global")).split()[3] == "300"
@@ -308,8 +312,17 @@ def test_the_complete_ablation_runs_its_lanes_and_scores_every_row(tmp_path, mon
     found = [words[i + 1].split("=")[0] for i, w in enumerate(words) if w == "--checkpoint"]
     assert found == [label for label in order for _ in range(3)]
     generated = [line for line in lines if line.startswith("$ globaldiff-generate")]
-    assert len(generated) == 6  # seed 0 of each row, for Figure 6
+    assert len(generated) == 18  # every job, for Figure 6 and its accelerations
+    figure, accelerations = (
+        shlex.split(line.removeprefix("$ ")) for line in lines if "fingertip-trajectory" in line
+    )
+    drawn = [figure[i + 1].split("=")[0] for i, w in enumerate(figure) if w == "--motion"]
+    assert drawn == ["ground truth", *order] and "--out" in figure  # seed 0 of each row
+    listed = [accelerations[i + 1] for i, w in enumerate(accelerations) if w == "--motion"]
+    assert len(listed) == 19 and "--csv" in accelerations and "--out" not in accelerations
+    assert listed[3].startswith(f"local seed 2={tmp_path / 'out' / 'fig6' / 'local_seed2'}")
     assert sum("ablation_parts.py" in line for line in lines) == 4
+    assert sum("ablation_curves.py" in line for line in lines) == 1  # all rows in one figure
     assert any(line.startswith("$ globaldiff-report") for line in lines)
 
     (multirun / "ablation31_b" / "5" / "results.json").unlink()  # a job not finished

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 import pytest
 import soundfile
@@ -151,8 +153,19 @@ def test_render_and_trajectory_commands(tmp_path, capsys):
          "--out", str(tmp_path / "tip.png"), "--frames", "30"]
     )  # fmt: skip
     assert code == 0 and (tmp_path / "tip.png").is_file()
-    assert "mean acceleration" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "mean acceleration" in printed
     assert analyze_main(["fingertip-trajectory", "--motion", str(a), "--out", "x.png"]) == 2
+    # The accelerations alone, as a table: the figures the console prints; b moves half as far.
+    table = tmp_path / "tip.csv"
+    command = ["fingertip-trajectory", "--motion", f"local={a}", "--motion", f"global={b}"]
+    assert analyze_main([*command, "--csv", str(table), "--frames", "30"]) == 0
+    rows = list(csv.DictReader(table.open()))
+    assert [row["label"] for row in rows] == ["local", "global"]
+    local, half = (float(row["mean_acceleration_m_s2"]) for row in rows)
+    assert 0 < half < local and f"local: mean acceleration {local:.2f}" in printed
+    assert analyze_main(command) == 2
+    assert "give --out FIGURE, --csv TABLE, or both" in capsys.readouterr().out
 
 
 def test_the_3d_view_shows_depth_motion_that_the_front_view_cannot():

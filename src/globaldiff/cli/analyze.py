@@ -1,7 +1,7 @@
 """``globaldiff-analyze``: analyses of the representation, of generated motion and of the FGD ruler.
 
 globaldiff-analyze error-accumulation [--npz F] [--rest-joints F --speaker N] --out DIR
-globaldiff-analyze fingertip-trajectory --motion local=L.npz --motion global=G.npz --out fig.png
+globaldiff-analyze fingertip-trajectory --motion local=L.npz --motion global=G.npz --out fig.png [--csv F]
 globaldiff-analyze fgd-ruler --out DIR [--split val] [evaluator_ckpt_path=E|auto] [data=...]
 globaldiff-analyze model-error-depth --checkpoint local=A.ckpt --checkpoint full=B.ckpt --out DIR
 """
@@ -9,6 +9,7 @@ globaldiff-analyze model-error-depth --checkpoint local=A.ckpt --checkpoint full
 from __future__ import annotations
 
 import argparse
+import csv
 import sys
 from pathlib import Path
 
@@ -52,7 +53,11 @@ def _parser() -> argparse.ArgumentParser:
         "--motion", action="append", required=True, metavar="LABEL=NPZ",
         help="a labelled motion file, e.g. local=gen_local.npz (repeat for each curve)",
     )  # fmt: skip
-    tip.add_argument("--out", type=Path, required=True, help="the figure (.png, .pdf, .svg)")
+    tip.add_argument("--out", type=Path, help="the figure (.png, .pdf, .svg)")
+    tip.add_argument(
+        "--csv", type=Path,
+        help="each motion's mean acceleration (m/s²) as label,mean_acceleration_m_s2 rows",
+    )  # fmt: skip
     tip.add_argument("--joint", default="right_middle3", help="SMPL-X joint name")
     tip.add_argument("--start", type=int, default=0)
     tip.add_argument("--frames", type=int, default=300)
@@ -295,6 +300,7 @@ def _fgd_ruler(args: argparse.Namespace, console) -> int:
 
 def _fingertip_trajectory(args: argparse.Namespace, console) -> int:
     from ..kinematics import SMPLX_JOINT_NAMES
+    from ..utils import atomic_output
     from ..visualization import mean_acceleration, plot_fingertip_trajectories
     from .render import load_labelled_motions
 
@@ -309,17 +315,26 @@ def _fingertip_trajectory(args: argparse.Namespace, console) -> int:
             [Path(p) for _, p in pairs], [label for label, _ in pairs], args.rest_joints,
             args.speaker,
         )  # fmt: skip
-        plot_fingertip_trajectories(motions, args.out, joint, args.start, args.frames)
+        if args.out is None and args.csv is None:
+            raise ValueError("nothing to write: give --out FIGURE, --csv TABLE, or both")
+        if args.out is not None:
+            plot_fingertip_trajectories(motions, args.out, joint, args.start, args.frames)
     except (FileNotFoundError, KeyError, ValueError) as error:
         console.print(f"[red]error:[/red] {error}", highlight=False, soft_wrap=True)
         return 2
-    for label, positions in motions.items():
-        tip = (
-            positions[args.start : args.start + args.frames, joint]
-            - positions[args.start : args.start + args.frames, 0]
-        )
-        console.print(f"{label}: mean acceleration {mean_acceleration(tip):.2f} m/s²")
-    console.print(f"wrote {args.out}")
+    window = slice(args.start, args.start + args.frames)
+    accelerations = {
+        label: mean_acceleration(positions[window, joint] - positions[window, 0])
+        for label, positions in motions.items()
+    }
+    for label, acceleration in accelerations.items():
+        console.print(f"{label}: mean acceleration {acceleration:.2f} m/s²")
+    if args.csv is not None:
+        with atomic_output(args.csv) as tmp, open(tmp, "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["label", "mean_acceleration_m_s2"])
+            writer.writerows((label, f"{a:.6g}") for label, a in accelerations.items())
+    console.print("wrote " + " and ".join(str(p) for p in (args.out, args.csv) if p is not None))
     return 0
 
 
