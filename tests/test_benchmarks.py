@@ -106,6 +106,20 @@ def test_generate_cli_benchmark_times_whole_processes():
     assert math.isfinite(result["32"]["rtf"])
 
 
+@pytest.mark.slow  # a cold numba compile, then two more librosa processes: about 1 min
+def test_librosa_cache_race_benchmark_counts_crashes_per_mode(tmp_path, capsys):
+    path = tmp_path / "race.json"
+    args = ["--modes", "locked", "--trials", "1", "--processes", "2", "--warm", "1"]
+    (locked,) = _benchmark("librosa_cache_race").main([*args, "--json", str(path)])
+    assert locked["mode"] == "locked" and locked["processes_per_trial"] == 3
+    assert locked["exit_codes"] == [{"cold": [0, 0], "warm": [0]}]
+    assert locked["crashed_processes"] == locked["corrupt_trials"] == 0
+    low, high = locked["corrupt_rate_ci95"]
+    assert low == 0.0 and 0.9 < high <= 1.0  # one trial bounds the rate only loosely
+    assert json.loads(path.read_text())["results"][0]["mode"] == "locked"
+    assert "locked: 0/1 trials left a corrupt cache" in capsys.readouterr().out
+
+
 def test_official_recipe_rows_from_run_directories(tmp_path):
     split = {
         "jitter": 3.0, "gt_jitter": 2.0, "diversity": 4.0, "gt_diversity": 5.0, "fgd": 40.0,

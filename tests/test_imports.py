@@ -105,3 +105,30 @@ def test_nothing_outside_the_cli_imports_it():
         if not name.startswith("globaldiff.cli")
     }
     assert {k: v for k, v in offenders.items() if v} == {}
+
+
+def test_only_librosa_import_imports_librosa():
+    """Every librosa call goes through ``import_librosa``: an import beside it would compile
+    librosa's numba kernels without the lock, and processes starting together can corrupt the
+    cache (docs/faults.md). Tests and notebooks are held to it too: xdist runs them at once."""
+    root = SRC.parent
+    sources = [
+        *SRC.rglob("*.py"),
+        *(root / "tests").rglob("*.py"),
+        *(root / "benchmarks").rglob("*.py"),
+    ]
+    offenders = []
+    for path in sources:
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = (
+                [alias.name for alias in node.names] if isinstance(node, ast.Import)
+                else [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            )  # fmt: skip
+            if any(n == "librosa" or n.startswith("librosa.") for n in names):
+                offenders.append(f"{path.relative_to(root)}:{node.lineno}")
+    allowed = {"src/globaldiff/utils/librosa_import.py"}
+    assert {o for o in offenders if o.split(":")[0] not in allowed} == set()
+    notebooks = [
+        p for p in (root / "notebooks").glob("*.ipynb") if "import librosa" in p.read_text()
+    ]
+    assert notebooks == []

@@ -35,6 +35,7 @@ from globaldiff.kinematics import (
     load_rest_joint_table,
     matrix_to_rot6d,
 )
+from globaldiff.utils.librosa_import import import_librosa
 
 SPEAKERS, MINUTES, SEED = 2, 1.5, 0
 # The datamodule's default corpus (conf/data/synthetic.yaml): 4 speakers, 6 minutes, seed 0.
@@ -319,7 +320,7 @@ def test_face_follows_the_audio_envelope(recordings):
 
 
 def test_gestures_follow_audio_onsets(recordings):
-    import librosa.onset
+    librosa = import_librosa()
 
     ids = sorted(recordings)
     onsets, strong_onsets, beats, seconds = {}, {}, {}, {}

@@ -8,8 +8,10 @@ frame: row ``k`` summarises the audio of ``[k / fps, (k + 1) / fps)``. Encoders 
 - :class:`PretrainedSpeechFeatures`: WavLM / HuBERT hidden states through ``transformers`` from a
   local model folder (``pip install 'globaldiff[wavlm]'``); nothing is downloaded.
 
-librosa is imported inside the functions that need it: its first import compiles numba code
-(tens of seconds in a fresh environment), which command-line ``--help`` should not pay.
+librosa is imported inside the functions that need it, through
+:func:`~globaldiff.utils.librosa_import.import_librosa`: its first import compiles numba code (tens
+of seconds in a fresh environment), which command-line ``--help`` should not pay, and processes
+that compile it at the same time can corrupt its cache unless they take turns.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+
+from ..utils.librosa_import import import_librosa
 
 __all__ = [
     "AudioEncoder",
@@ -63,8 +67,7 @@ def load_audio(path: str | Path, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
         try:  # formats libsndfile lacks (m4a, aac, ...) through audioread, if it has a backend
             import warnings
 
-            import librosa
-
+            librosa = import_librosa()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 samples, rate = librosa.load(str(path), sr=None, mono=True)
@@ -75,8 +78,7 @@ def load_audio(path: str | Path, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
     if not np.isfinite(samples).all():
         raise ValueError(f"audio file {path} contains NaN or infinite samples")
     if rate != sample_rate:
-        import librosa
-
+        librosa = import_librosa()
         samples = librosa.resample(samples, orig_sr=rate, target_sr=sample_rate, res_type="soxr_hq")
     return np.ascontiguousarray(samples, dtype=np.float32)
 
@@ -162,8 +164,7 @@ class LibrosaFeatures:
 
     def __call__(self, waveform: np.ndarray, num_frames: int) -> np.ndarray:
         """``(samples,)`` float32 at ``sample_rate`` -> ``(num_frames, dim)`` float32."""
-        import librosa
-
+        librosa = import_librosa()
         y = np.asarray(waveform, dtype=np.float32)
         if y.ndim != 1:
             raise ValueError(f"waveform must be mono (samples,), got shape {y.shape}")

@@ -63,6 +63,7 @@ from torch import Tensor
 from torchmetrics import Metric
 
 from globaldiff.kinematics import SMPLX_JOINT_GROUPS
+from globaldiff.utils.librosa_import import import_librosa
 
 from .intervals import BLOCK_SECONDS, BlockSumMetric, ratio
 
@@ -206,7 +207,7 @@ def detect_onsets(
     cut mono waveform (as ``emage_evaltools`` ``BC.load_audio``: samples ``[round(start_s * sr),
     int(end_s * sr))``), shifted by ``start_s``.
     """
-    import librosa.onset  # slow first import (numba): keep it out of module import
+    librosa = import_librosa()  # slow first import (numba): kept out of module import
 
     y = _as_numpy(audio, dtype=np.float32).reshape(-1)
     a0 = round(start_s * sample_rate)

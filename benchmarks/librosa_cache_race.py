@@ -1,0 +1,111 @@
+"""Do processes that start together corrupt librosa's numba cache? With and without the lock.
+
+    python benchmarks/librosa_cache_race.py [--trials 8] [--processes 4] [--warm 2]
+                                            [--modes plain locked] [--json F]
+
+Each trial gives a fresh, empty ``NUMBA_CACHE_DIR`` to ``--processes`` Python processes started at
+once. Each imports librosa and runs the librosa calls of the project's audio features and onset
+detection, compiling the numba kernels and writing them to the cache, as the pytest-xdist
+workers, multirun jobs or DDP ranks of a fresh install do. Then ``--warm`` more processes start
+together on the cache that is left, which they only load. A trial counts as corrupt if any
+process dies.
+
+- ``plain``: ``import librosa``, as the project did before ``globaldiff.utils.librosa_import``.
+- ``locked``: :func:`globaldiff.utils.librosa_import.import_librosa`, which imports and compiles
+  under a file lock.
+
+Prints, for each mode, the processes that crashed (SIGSEGV is -11) and the corrupt trials, with a
+95% Clopper-Pearson interval, plus the machine and the wall time of a trial.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from scipy.stats import binomtest
+
+from globaldiff.utils.machine import describe_machine
+
+CHILD = {
+    "plain": (
+        "import librosa, librosa.feature, librosa.onset\n"
+        "from globaldiff.utils.librosa_import import _run_each_kernel\n"
+        "_run_each_kernel(librosa)\n"
+    ),
+    "locked": ("from globaldiff.utils.librosa_import import import_librosa\nimport_librosa()\n"),
+}
+
+
+def _start_together(mode: str, cache_dir: Path, count: int) -> list[int]:
+    """Start ``count`` processes of ``mode`` on ``cache_dir`` at once; their exit codes."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir)}
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    children = [
+        subprocess.Popen([sys.executable, "-c", CHILD[mode]], env=env, **quiet)
+        for _ in range(count)
+    ]
+    return [child.wait() for child in children]
+
+
+def run_mode(mode: str, trials: int, processes: int, warm: int) -> dict:
+    crashed, corrupt, seconds, codes = 0, 0, [], []
+    for trial in range(trials):
+        with tempfile.TemporaryDirectory(prefix="numba-cache-") as folder:
+            start = time.perf_counter()
+            cold = _start_together(mode, Path(folder), processes)
+            loads = _start_together(mode, Path(folder), warm)
+            seconds.append(time.perf_counter() - start)
+        failed = [code for code in cold + loads if code != 0]
+        crashed += len(failed)
+        corrupt += bool(failed)
+        codes.append({"cold": cold, "warm": loads})
+        print(f"  {mode} trial {trial + 1}/{trials}: cold {cold}, warm {loads}", flush=True)
+    interval = binomtest(corrupt, trials).proportion_ci(0.95, method="exact")
+    return {
+        "mode": mode,
+        "trials": trials,
+        "processes_per_trial": processes + warm,
+        "crashed_processes": crashed,
+        "corrupt_trials": corrupt,
+        "corrupt_rate_ci95": [interval.low, interval.high],
+        "trial_wall_s_median": sorted(seconds)[len(seconds) // 2],
+        "exit_codes": codes,
+    }
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--trials", type=int, default=8)
+    parser.add_argument("--processes", type=int, default=4, help="started together, cold cache")
+    parser.add_argument("--warm", type=int, default=2, help="started together afterwards")
+    parser.add_argument("--modes", nargs="+", default=["plain", "locked"], choices=sorted(CHILD))
+    parser.add_argument("--json", type=Path, help="also write the figures here")
+    args = parser.parse_args(argv)
+
+    print(describe_machine(), flush=True)
+    results = [run_mode(m, args.trials, args.processes, args.warm) for m in args.modes]
+    print()
+    for r in results:
+        low, high = r["corrupt_rate_ci95"]
+        print(
+            f"{r['mode']:>7}: {r['corrupt_trials']}/{r['trials']} trials left a corrupt cache "
+            f"(95% CI {low:.2f}-{high:.2f}); {r['crashed_processes']}/"
+            f"{r['trials'] * r['processes_per_trial']} processes crashed; "
+            f"{r['trial_wall_s_median']:.0f} s a trial"
+        )
+    if args.json:
+        args.json.write_text(
+            json.dumps({"machine": describe_machine(), "results": results}, indent=1)
+        )
+    return results
+
+
+if __name__ == "__main__":
+    main()

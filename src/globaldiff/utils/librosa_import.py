@@ -1,0 +1,106 @@
+"""librosa, imported so that many processes starting at once cannot corrupt its numba cache.
+
+librosa compiles its numba kernels with ``cache=True``. A ``guvectorize`` kernel is cached as two
+files written one after the other (numba/numba#10128), so processes that compile the same kernel
+at the same moment can leave one file of each on disk. That mixed pair loads without error and
+then crashes, with SIGSEGV, every process that calls the kernel, until the cache files are deleted.
+Processes start at once in this project whenever several jobs preprocess a corpus together: pytest-xdist
+workers, a Hydra multirun on the joblib launcher, the ranks of a DDP job. A fresh environment
+reproduces the crash: with an empty ``NUMBA_CACHE_DIR``, four processes computing
+:class:`~globaldiff.data.audio.LibrosaFeatures` at once corrupted it, and every later process
+died (``benchmarks/librosa_cache_race.py``).
+
+:func:`import_librosa` therefore imports librosa and compiles every kernel the project calls
+while it holds a file lock. The lock is machine-wide and keyed by the cache's location, so one
+process at a time writes or reads a given cache. A cold cache costs the first process about 30 s
+of compilation while the others wait; a warm one costs each process a few seconds, once.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import logging
+import os
+import tempfile
+from pathlib import Path
+from types import ModuleType
+
+__all__ = ["import_librosa", "librosa_lock_path"]
+
+log = logging.getLogger(__name__)
+
+# A process that holds the lock longer than this is hung, not compiling (a cold compile takes
+# about 30 s on 2 cores); the waiter stops with a message naming the lock. The lock is flock(2):
+# it ends with the process that holds it, so a killed process leaves no stale lock behind.
+LOCK_TIMEOUT_S = 900.0
+
+
+def librosa_lock_path() -> Path:
+    """The lock file that guards the numba cache of the installed librosa.
+
+    One lock per cache location: ``NUMBA_CACHE_DIR`` where it is set, else the librosa package
+    folder (numba writes beside the sources). It lives in the temporary folder, so it guards the
+    processes of one machine; a cache on a shared file system needs ``NUMBA_CACHE_DIR`` set to a
+    local folder on each node.
+    """
+    spec = importlib.util.find_spec("librosa")
+    if spec is None or spec.origin is None:
+        raise ImportError(
+            "librosa is not installed; it is a dependency of globaldiff: pip install -e ."
+        )
+    where = os.environ.get("NUMBA_CACHE_DIR") or str(Path(spec.origin).parent)
+    key = hashlib.sha1(where.encode()).hexdigest()[:12]
+    return Path(tempfile.gettempdir()) / f"globaldiff-librosa-numba-{key}.lock"
+
+
+@functools.cache
+def import_librosa() -> ModuleType:
+    """librosa, with every numba kernel the project calls compiled (or loaded) under the lock.
+
+    The first call of a process waits for the lock, imports librosa's submodules (their
+    ``guvectorize`` kernels compile at import), runs the feature and onset functions once on a
+    second of noise (the lazily compiled kernels), and releases the lock. Later calls return the
+    module at once.
+    """
+    from filelock import FileLock, Timeout
+
+    lock = FileLock(librosa_lock_path())
+    try:
+        try:
+            lock.acquire(timeout=0)
+        except Timeout:
+            log.info(
+                "waiting for %s: another process is compiling or loading librosa's numba kernels",
+                lock.lock_file,
+            )
+            lock.acquire(timeout=LOCK_TIMEOUT_S)
+    except Timeout as error:
+        raise RuntimeError(
+            f"waited {LOCK_TIMEOUT_S:.0f} s for {lock.lock_file}: another process took it to "
+            "compile librosa's numba kernels and has not let go; stop that process if it hangs "
+            "(the lock ends with the process that holds it)"
+        ) from error
+    try:
+        import librosa
+        import librosa.feature
+        import librosa.onset
+
+        _run_each_kernel(librosa)
+    finally:
+        lock.release()
+    return librosa
+
+
+def _run_each_kernel(librosa: ModuleType) -> None:
+    """Call the librosa functions the project uses, in the dtypes it uses them in."""
+    import numpy as np
+
+    sample_rate = 16_000
+    y = np.random.default_rng(0).standard_normal(sample_rate).astype(np.float32) * 0.1
+    mel = librosa.feature.melspectrogram(y=y, sr=sample_rate, n_fft=1024, hop_length=160)
+    librosa.onset.onset_strength(S=librosa.power_to_db(mel), sr=sample_rate)
+    librosa.amplitude_to_db(librosa.feature.rms(y=y, frame_length=1024, hop_length=160))
+    librosa.yin(y, fmin=65.0, fmax=500.0, sr=sample_rate, frame_length=1024, hop_length=160)
+    librosa.onset.onset_detect(y=y, sr=sample_rate, hop_length=512, units="time")
