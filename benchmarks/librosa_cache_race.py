@@ -4,8 +4,8 @@
                                             [--modes plain locked] [--json F]
 
 Each trial gives a fresh, empty ``NUMBA_CACHE_DIR`` to ``--processes`` Python processes started at
-once. Each imports librosa and runs the librosa calls of the project's audio features and onset
-detection, compiling the numba kernels and writing them to the cache, as the pytest-xdist
+once, each with a temporary folder of its own. Each imports librosa and runs the librosa calls of
+the project's audio features and onset detection, compiling the numba kernels and writing them to the cache, as the pytest-xdist
 workers, multirun jobs or DDP ranks of a fresh install do. Then ``--warm`` more processes start
 together on the cache that is left, which they only load. A trial counts as corrupt if any
 process dies.
@@ -44,14 +44,17 @@ CHILD = {
 
 
 def _start_together(mode: str, cache_dir: Path, count: int) -> list[int]:
-    """Start ``count`` processes of ``mode`` on ``cache_dir`` at once; their exit codes."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir)}
+    """Start ``count`` processes of ``mode`` on ``cache_dir`` at once; their exit codes. Each has a
+    temporary folder of its own, as pytest workers and scheduler jobs have."""
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-    children = [
-        subprocess.Popen([sys.executable, "-c", CHILD[mode]], env=env, **quiet)
-        for _ in range(count)
-    ]
-    return [child.wait() for child in children]
+    with tempfile.TemporaryDirectory(prefix="tmpdirs-") as tmpdirs:
+        children = []
+        for k in range(count):
+            own_tmp = Path(tmpdirs) / str(k)
+            own_tmp.mkdir()
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir), "TMPDIR": str(own_tmp)}
+            children.append(subprocess.Popen([sys.executable, "-c", CHILD[mode]], env=env, **quiet))
+        return [child.wait() for child in children]
 
 
 def run_mode(mode: str, trials: int, processes: int, warm: int) -> dict:

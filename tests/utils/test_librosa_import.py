@@ -3,6 +3,7 @@ processes compiling a cache at once corrupted it, and every later process died w
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -14,19 +15,29 @@ from globaldiff.utils import librosa_import
 from globaldiff.utils.librosa_import import import_librosa, librosa_lock_path
 
 
-def test_one_lock_per_numba_cache_location(monkeypatch, tmp_path):
+def test_the_lock_lives_in_the_cache_it_guards(monkeypatch, tmp_path):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     beside_sources = librosa_lock_path()
-    assert beside_sources == librosa_lock_path()
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "a"))
-    cache_a = librosa_lock_path()
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "b"))
-    assert len({beside_sources, cache_a, librosa_lock_path()}) == 3
+    assert beside_sources.parent.name == "__pycache__"
+    assert beside_sources.parent.parent.name == "librosa"
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # differs between pytest workers and SLURM jobs
+    assert librosa_lock_path() == beside_sources
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba" / "cache"))
+    assert librosa_lock_path() == tmp_path / "numba" / "cache" / "globaldiff-numba.lock"
 
 
-def test_a_process_waits_for_the_lock_before_it_touches_librosa():
+def test_a_read_only_install_locks_in_the_users_cache_folder(monkeypatch, tmp_path):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(librosa_import.os, "access", lambda path, mode: False)
+    lock = librosa_lock_path()
+    assert lock.parent == tmp_path / "globaldiff" and lock.name.startswith("librosa-numba-")
+
+
+def test_a_process_waits_for_the_lock_before_it_touches_librosa(tmp_path):
     """While the lock is held, a new process does not get librosa; it does, and computes features,
-    once the lock is free."""
+    once the lock is free. The process has a temporary folder of its own, as each pytest worker
+    has (where a lock in the temporary folder let workers corrupt the cache in CI)."""
     child = (
         "import time\n"
         "from globaldiff.utils.librosa_import import import_librosa\n"
@@ -41,7 +52,7 @@ def test_a_process_waits_for_the_lock_before_it_touches_librosa():
     with FileLock(librosa_lock_path()):
         process = subprocess.Popen(
             [sys.executable, "-c", child], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-            text=True,
+            text=True, env={**os.environ, "TMPDIR": str(tmp_path)},
         )  # fmt: skip
         assert process.stdout.readline().strip() == "waiting", process.communicate()
         time.sleep(10.0)  # a warm import takes a few seconds: unguarded, it would be done

@@ -2,18 +2,17 @@
 
 librosa compiles its numba kernels with ``cache=True``. A ``guvectorize`` kernel is cached as two
 files written one after the other (numba/numba#10128), so processes that compile the same kernel
-at the same moment can leave one file of each on disk. That mixed pair loads without error and
-then crashes, with SIGSEGV, every process that calls the kernel, until the cache files are deleted.
-Processes start at once in this project whenever several jobs preprocess a corpus together: pytest-xdist
-workers, a Hydra multirun on the joblib launcher, the ranks of a DDP job. A fresh environment
-reproduces the crash: with an empty ``NUMBA_CACHE_DIR``, four processes computing
-:class:`~globaldiff.data.audio.LibrosaFeatures` at once corrupted it, and every later process
-died (``benchmarks/librosa_cache_race.py``).
+at the same moment can leave one file of each on disk. That mixed pair loads without an error and
+then crashes, with SIGSEGV, every process that calls the kernel, until the files are deleted.
+Processes start at once whenever several jobs preprocess a corpus together: pytest-xdist workers,
+a Hydra multirun on the joblib launcher, the ranks of a DDP job. Four processes computing the
+audio features at once on an empty cache left it corrupt in 6 of 15 trials
+(``benchmarks/librosa_cache_race.py``, docs/benchmarks.md).
 
-:func:`import_librosa` therefore imports librosa and compiles every kernel the project calls
-while it holds a file lock. The lock is machine-wide and keyed by the cache's location, so one
-process at a time writes or reads a given cache. A cold cache costs the first process about 30 s
-of compilation while the others wait; a warm one costs each process a few seconds, once.
+:func:`import_librosa` therefore imports librosa and runs every kernel the project calls while it
+holds a file lock kept in the cache folder itself, so one process at a time writes or reads a
+given cache. A cold cache costs the first process about 30 s of compilation while the others
+wait; a warm one costs each process a few seconds, once.
 """
 
 from __future__ import annotations
@@ -23,7 +22,6 @@ import hashlib
 import importlib.util
 import logging
 import os
-import tempfile
 from pathlib import Path
 from types import ModuleType
 
@@ -40,19 +38,32 @@ LOCK_TIMEOUT_S = 900.0
 def librosa_lock_path() -> Path:
     """The lock file that guards the numba cache of the installed librosa.
 
-    One lock per cache location: ``NUMBA_CACHE_DIR`` where it is set, else the librosa package
-    folder (numba writes beside the sources). It lives in the temporary folder, so it guards the
-    processes of one machine; a cache on a shared file system needs ``NUMBA_CACHE_DIR`` set to a
-    local folder on each node.
+    It lives in the cache it guards, so exactly the processes that share a cache share its lock:
+    in ``NUMBA_CACHE_DIR`` where that is set, else in ``librosa/__pycache__`` (numba writes each
+    kernel's cache beside its source). Where neither can be written, numba keeps its cache in the
+    user's cache folder, and so does the lock (``$XDG_CACHE_HOME/globaldiff``, else
+    ``~/.cache/globaldiff``). Never in the temporary folder: ``TMPDIR`` differs between the jobs
+    of a scheduler and between pytest workers, which share one install.
     """
     spec = importlib.util.find_spec("librosa")
     if spec is None or spec.origin is None:
         raise ImportError(
             "librosa is not installed; it is a dependency of globaldiff: pip install -e ."
         )
-    where = os.environ.get("NUMBA_CACHE_DIR") or str(Path(spec.origin).parent)
-    key = hashlib.sha1(where.encode()).hexdigest()[:12]
-    return Path(tempfile.gettempdir()) / f"globaldiff-librosa-numba-{key}.lock"
+    package = Path(spec.origin).parent
+    candidates = [Path(os.environ["NUMBA_CACHE_DIR"])] if os.environ.get("NUMBA_CACHE_DIR") else []
+    candidates.append(package / "__pycache__")
+    for folder in candidates:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(folder, os.W_OK):
+            return folder / "globaldiff-numba.lock"
+    user_cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "globaldiff"
+    user_cache.mkdir(parents=True, exist_ok=True)
+    key = hashlib.sha1(str(package).encode()).hexdigest()[:12]
+    return user_cache / f"librosa-numba-{key}.lock"
 
 
 @functools.cache
