@@ -113,11 +113,27 @@ def test_librosa_cache_race_benchmark_counts_crashes_per_mode(tmp_path, capsys):
     (locked,) = _benchmark("librosa_cache_race").main([*args, "--json", str(path)])
     assert locked["mode"] == "locked" and locked["processes_per_trial"] == 3
     assert locked["exit_codes"] == [{"cold": [0, 0], "warm": [0]}]
-    assert locked["crashed_processes"] == locked["corrupt_trials"] == 0
-    low, high = locked["corrupt_rate_ci95"]
+    assert locked["crashed_processes"] == locked["trials_with_a_crash"] == 0
+    assert locked["trials_leaving_a_corrupt_cache"] == 0
+    low, high = locked["trials_with_a_crash_ci95"]
     assert low == 0.0 and 0.9 < high <= 1.0  # one trial bounds the rate only loosely
     assert json.loads(path.read_text())["results"][0]["mode"] == "locked"
-    assert "locked: 0/1 trials left a corrupt cache" in capsys.readouterr().out
+    assert "locked: a crash in 0/1 trials" in capsys.readouterr().out
+
+
+def test_the_race_summary_tells_a_crash_from_a_corrupt_cache():
+    module = _benchmark("librosa_cache_race")
+    codes = [
+        {"cold": [0, -11], "warm": [-11]},  # a corrupt cache: a process that only loads it dies
+        {"cold": [-11, 0], "warm": [0]},  # a compiling process died; the cache left is whole
+        {"cold": [0, 0], "warm": [0]},
+    ]
+    summary = module.summarise("plain", codes, [3.0, 1.0, 2.0])
+    assert summary["crashed_processes"] == 3 and summary["processes_per_trial"] == 3
+    assert summary["trials_with_a_crash"] == 2 and summary["trials_leaving_a_corrupt_cache"] == 1
+    assert summary["trial_wall_s_median"] == 2.0
+    low, high = summary["trials_leaving_a_corrupt_cache_ci95"]
+    assert 0 < low < 1 / 3 < high < 1
 
 
 def test_official_recipe_rows_from_run_directories(tmp_path):

@@ -6,13 +6,14 @@ at the same moment can leave one file of each on disk. That mixed pair loads wit
 then crashes, with SIGSEGV, every process that calls the kernel, until the files are deleted.
 Processes start at once whenever several jobs preprocess a corpus together: pytest-xdist workers,
 a Hydra multirun on the joblib launcher, the ranks of a DDP job. Four processes computing the
-audio features at once on an empty cache left it corrupt in 6 of 15 trials
+audio features at once on an empty cache crashed in 12 of 36 trials
 (``benchmarks/librosa_cache_race.py``, docs/benchmarks.md).
 
 :func:`import_librosa` therefore imports librosa and runs every kernel the project calls while it
 holds a file lock kept in the cache folder itself, so one process at a time writes or reads a
 given cache. A cold cache costs the first process about 30 s of compilation while the others
-wait; a warm one costs each process a few seconds, once.
+wait. On a warm one the lock and the kernel runs add nothing measurable: a process that imports
+librosa this way took 2.2 s, as one that imports the same submodules plainly (AMD EPYC, 2 cores).
 """
 
 from __future__ import annotations
