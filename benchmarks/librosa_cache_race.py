@@ -5,10 +5,10 @@
 
 Each trial gives a fresh, empty ``NUMBA_CACHE_DIR`` to ``--processes`` Python processes started at
 once, each with a temporary folder of its own. Each imports librosa and runs the librosa calls of
-the project's audio features and onset detection, compiling the numba kernels and writing them to the cache, as the pytest-xdist
-workers, multirun jobs or DDP ranks of a fresh install do. Then ``--warm`` more processes start
-together on the cache that is left, which they only load. A trial *crashed* if any process
-died, and *left a corrupt cache* if a process that only loaded it died.
+the project's audio features and onset detection, compiling the numba kernels and writing them to
+the cache, as the pytest-xdist workers, multirun jobs or DDP ranks of a fresh install do. Then
+``--warm`` more processes start together on the cache that is left, which they only load. A trial
+*crashed* if any process died, and *left a corrupt cache* if a process that only loaded it died.
 
 - ``plain``: ``import librosa``, as the project did before ``globaldiff.utils.librosa_import``.
 - ``locked``: :func:`globaldiff.utils.librosa_import.import_librosa`, which imports and compiles

@@ -36,3 +36,20 @@ def test_atomic_directory_publishes_whole_folders(tmp_path):
         raise RuntimeError("crash")
     assert sorted(p.name for p in target.iterdir()) == ["b.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["corpus"]  # no staging left behind
+
+
+def test_file_lock_gives_up_after_its_timeout_and_names_the_holder(tmp_path):
+    import os
+    import time
+
+    from globaldiff.utils.io import file_lock
+
+    path = tmp_path / "x.lock"
+    with file_lock(path):  # flock: a second open file of the same process is another holder
+        start = time.monotonic()
+        with pytest.raises(TimeoutError) as error, file_lock(path, timeout=0.3):
+            pass
+        assert time.monotonic() - start >= 0.3
+    assert error.value.holder["pid"] == os.getpid() and str(path) in str(error.value)
+    with file_lock(path, timeout=0.3):  # free again: taken at once
+        pass

@@ -9,9 +9,9 @@ import sys
 import time
 
 import pytest
-from filelock import FileLock
 
 from globaldiff.utils import librosa_import
+from globaldiff.utils.io import file_lock
 from globaldiff.utils.librosa_import import import_librosa, librosa_lock_path
 
 
@@ -49,7 +49,7 @@ def test_a_process_waits_for_the_lock_before_it_touches_librosa(tmp_path):
         "y = np.random.default_rng(1).standard_normal(16000).astype(np.float32)\n"
         "print(LibrosaFeatures()(y, 30).shape)\n"
     )
-    with FileLock(librosa_lock_path()):
+    with file_lock(librosa_lock_path()):
         process = subprocess.Popen(
             [sys.executable, "-c", child], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             text=True, env={**os.environ, "TMPDIR": str(tmp_path)},
@@ -66,7 +66,7 @@ def test_a_process_waits_for_the_lock_before_it_touches_librosa(tmp_path):
 
 def test_a_lock_held_too_long_is_named_in_the_error(monkeypatch):
     monkeypatch.setattr(librosa_import, "LOCK_TIMEOUT_S", 0.2)
-    with FileLock(librosa_lock_path()), pytest.raises(RuntimeError) as error:
+    with file_lock(librosa_lock_path()), pytest.raises(RuntimeError) as error:
         import_librosa.__wrapped__()
     assert str(librosa_lock_path()) in str(error.value)
     assert "stop that process if it hangs" in str(error.value)

@@ -116,26 +116,35 @@ def atomic_directory(path: str | Path, replace: bool = False) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def file_lock(path: str | Path, wait: bool = True) -> Iterator[Path]:
+def file_lock(path: str | Path, wait: bool = True, timeout: float | None = None) -> Iterator[Path]:
     """Hold an exclusive ``flock`` on ``path`` (created) for the block; yields ``path``.
 
     ``wait``: block until the lock is free (a cache that one job builds and the others wait for);
-    otherwise raise ``BlockingIOError`` at once, with the holder's record (``{"pid", "host",
-    "since"}``, which this function writes into the file) as ``error.holder``. The lock is the
-    kernel's, so it ends with its process, also on ``kill -9``: a stale file never blocks anyone.
+    otherwise raise ``BlockingIOError`` at once. ``timeout``: with ``wait``, give up after this
+    many seconds with ``TimeoutError``. Either error carries the holder's record (``{"pid",
+    "host", "since"}``, which this function writes into the file) as ``error.holder``. The lock
+    is the kernel's, so it ends with its process, also on ``kill -9``: a stale file never blocks
+    anyone.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    deadline = None if timeout is None else time.monotonic() + timeout
     with open(path, "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError as error:
-            handle.seek(0)
+        while True:
             try:
-                error.holder = json.loads(handle.read() or "{}")
-            except json.JSONDecodeError:
-                error.holder = {}
-            raise
+                blocking = wait and deadline is None
+                fcntl.flock(handle, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+                break
+            except BlockingIOError as busy:
+                if wait and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                    continue
+                busy.holder = _holder(handle)
+                if not wait:
+                    raise
+                late = TimeoutError(f"{path} still locked after {timeout} s")
+                late.holder = busy.holder
+                raise late from busy
         try:
             handle.seek(0)
             handle.truncate()
@@ -145,3 +154,12 @@ def file_lock(path: str | Path, wait: bool = True) -> Iterator[Path]:
             yield path
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _holder(handle) -> dict:
+    """The record a lock's holder wrote into its file (empty while it is being written)."""
+    handle.seek(0)
+    try:
+        return json.loads(handle.read() or "{}")
+    except json.JSONDecodeError:
+        return {}

@@ -18,6 +18,7 @@ librosa this way took 2.2 s, as one that imports the same submodules plainly (AM
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib.util
@@ -26,13 +27,16 @@ import os
 from pathlib import Path
 from types import ModuleType
 
+from .io import file_lock
+
 __all__ = ["import_librosa", "librosa_lock_path"]
 
 log = logging.getLogger(__name__)
 
 # A process that holds the lock longer than this is hung, not compiling (a cold compile takes
-# about 30 s on 2 cores); the waiter stops with a message naming the lock. The lock is flock(2):
-# it ends with the process that holds it, so a killed process leaves no stale lock behind.
+# about 30 s on 2 cores); the waiter stops with a message naming the lock. The lock is
+# utils.io.file_lock, an flock(2): it ends with the process that holds it, so a killed process
+# leaves no stale lock behind.
 LOCK_TIMEOUT_S = 900.0
 
 
@@ -76,32 +80,29 @@ def import_librosa() -> ModuleType:
     second of noise (the lazily compiled kernels), and releases the lock. Later calls return the
     module at once.
     """
-    from filelock import FileLock, Timeout
-
-    lock = FileLock(librosa_lock_path())
-    try:
+    path = librosa_lock_path()
+    with contextlib.ExitStack() as held:
         try:
-            lock.acquire(timeout=0)
-        except Timeout:
+            held.enter_context(file_lock(path, wait=False))
+        except BlockingIOError as busy:
             log.info(
-                "waiting for %s: another process is compiling or loading librosa's numba kernels",
-                lock.lock_file,
-            )
-            lock.acquire(timeout=LOCK_TIMEOUT_S)
-    except Timeout as error:
-        raise RuntimeError(
-            f"waited {LOCK_TIMEOUT_S:.0f} s for {lock.lock_file}: another process took it to "
-            "compile librosa's numba kernels and has not let go; stop that process if it hangs "
-            "(the lock ends with the process that holds it)"
-        ) from error
-    try:
+                "waiting for %s: process %s is compiling or loading librosa's numba kernels",
+                path, busy.holder.get("pid", "?"),
+            )  # fmt: skip
+            try:
+                held.enter_context(file_lock(path, timeout=LOCK_TIMEOUT_S))
+            except TimeoutError as error:
+                raise RuntimeError(
+                    f"waited {LOCK_TIMEOUT_S:.0f} s for {path}: another process (pid "
+                    f"{error.holder.get('pid', '?')}) took it to compile librosa's numba kernels "
+                    "and has not let go; stop that process if it hangs (the lock ends with the "
+                    "process that holds it)"
+                ) from error
         import librosa
         import librosa.feature
         import librosa.onset
 
         _run_each_kernel(librosa)
-    finally:
-        lock.release()
     return librosa
 
 
